@@ -1,0 +1,65 @@
+"""The common interface of every controller.
+
+A controller maps (time, state, reference) to the plant inputs U = (U1, U2, U3, U4):
+
+- ``t``: time [s], a float;
+- ``state``: the 12-state vector, shape (12,), in the paper's order
+  ``[phi, phi_dot, theta, theta_dot, psi, psi_dot, z, z_dot, x, x_dot, y, y_dot]``
+  (angles in rad, rates in rad/s, positions in m, velocities in m/s; z up);
+- ``reference``: shape (4, 5): rows ``x, y, z, psi``, column k the k-th time
+  derivative (k = 0..4) of the desired output at ``t`` (m, m/s, ... ; rad, rad/s, ...);
+- returns ``U``: shape (4,), ``U1`` total thrust [N], ``U2, U3, U4`` roll, pitch
+  and yaw torques [N m].
+
+``reset()`` clears every internal state (integrators, filters, dynamic extensions)
+so the same object can run a new simulation. The engine calls ``control`` once per
+communication step and holds U constant over the step (zero-order hold); ``dt`` is
+set before the run through ``reset(dt=...)`` for controllers that integrate.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .params import QuadrotorParams
+
+STATE_NAMES = ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
+               "z", "z_dot", "x", "x_dot", "y", "y_dot")
+"""Names of the 12 states, in the order of the state vector."""
+
+# Indices into the state vector.
+PHI, PHI_DOT, THETA, THETA_DOT, PSI, PSI_DOT, Z, Z_DOT, X, X_DOT, Y, Y_DOT = range(12)
+# Rows of the reference array.
+REF_X, REF_Y, REF_Z, REF_PSI = range(4)
+
+
+class ControllerError(RuntimeError):
+    """A controller cannot produce a finite command (for example at a singularity)."""
+
+
+class Controller:
+    """Base class: holds the plant parameters and the control period.
+
+    Subclasses implement :meth:`control` and, if they keep state, :meth:`reset`.
+
+    Parameters
+    ----------
+    params : QuadrotorParams, optional
+        Plant parameters the controller is designed for (default: OS4 defaults).
+    """
+
+    name = "controller"
+
+    def __init__(self, params: QuadrotorParams | None = None) -> None:
+        self.params = params if params is not None else QuadrotorParams()
+        self.dt = 1e-3
+
+    def reset(self, dt: float | None = None) -> None:
+        """Clear internal state; ``dt`` [s] is the control period of the next run."""
+        if dt is not None:
+            if not (dt > 0 and np.isfinite(dt)):
+                raise ValueError(f"control period dt = {dt!r} s: must be a finite number > 0")
+            self.dt = float(dt)
+
+    def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """Return U, shape (4,): thrust [N] and roll, pitch, yaw torques [N m]."""
+        raise NotImplementedError

@@ -1,0 +1,91 @@
+"""Physical parameters of the quadrotor, as the controllers see them.
+
+The controllers know nothing of FMI: they get the plant's parameters as this
+dataclass. Defaults are Bouabdallah's OS4 (notes section 3), the same defaults
+as the plant FMU's parameters of the same names.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class QuadrotorParams:
+    """Quadrotor parameters (SI units).
+
+    Attributes
+    ----------
+    m : float
+        Mass [kg].
+    l : float
+        Arm length, centre to rotor axis [m].
+    Ix, Iy, Iz : float
+        Principal moments of inertia [kg m^2].
+    Jr : float
+        Rotor inertia [kg m^2].
+    b : float
+        Thrust coefficient [N s^2].
+    d : float
+        Drag (yaw torque) coefficient [N m s^2].
+    g : float
+        Gravitational acceleration [m/s^2].
+
+    Examples
+    --------
+    >>> p = QuadrotorParams()
+    >>> round(p.hover_thrust, 4)
+    6.3765
+    """
+
+    m: float = 0.65
+    l: float = 0.23
+    Ix: float = 7.5e-3
+    Iy: float = 7.5e-3
+    Iz: float = 1.3e-2
+    Jr: float = 6.0e-5
+    b: float = 3.13e-5
+    d: float = 7.5e-7
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            allowed_zero = f.name == "Jr"
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (
+                value == 0 and not allowed_zero
+            ):
+                rule = ">= 0" if allowed_zero else "> 0"
+                raise ValueError(f"QuadrotorParams.{f.name} = {value!r}: must be a finite number {rule}")
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust that balances gravity, m g [N]."""
+        return self.m * self.g
+
+    def with_values(self, **values: float) -> "QuadrotorParams":
+        """Return a copy with some parameters replaced; unknown names raise ValueError."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown quadrotor parameter(s) {unknown}; allowed: {sorted(known)}")
+        current = {f.name: getattr(self, f.name) for f in fields(self)}
+        current.update(values)
+        return QuadrotorParams(**current)
+
+    def mixer_inverse(self, U1: float, U2: float, U3: float, U4: float) -> tuple[float, float, float, float]:
+        """Squared rotor speeds W_i = Omega_i^2 [rad^2/s^2] that produce the inputs U (plus configuration)."""
+        t = U1 / (4.0 * self.b)
+        r = 1.0 / (2.0 * self.l * self.b)
+        q = U4 / (4.0 * self.d)
+        return (t - U3 * r - q, t - U2 * r + q, t + U3 * r - q, t + U2 * r + q)
+
+    def rotor_speed_sum(self, U1: float, U2: float, U3: float, U4: float) -> float:
+        """Omega_r = -Omega1 + Omega2 - Omega3 + Omega4 [rad/s] for inputs U (ideal rotors).
+
+        Negative W (a command no real rotor can give) counts as a reversed rotor,
+        Omega_i = sign(W_i) sqrt(|W_i|), as the plant reports it.
+        """
+        w1, w2, w3, w4 = self.mixer_inverse(U1, U2, U3, U4)
+        o = [math.copysign(math.sqrt(abs(w)), w) for w in (w1, w2, w3, w4)]
+        return -o[0] + o[1] - o[2] + o[3]

@@ -1,0 +1,17 @@
+"""pysim: the co-simulation engine. Loads the quadrotor FMU with fmpy, steps it in a
+closed loop with a Python controller, and returns the time series.
+
+Examples
+--------
+>>> import pysim, controllers
+>>> scenario = pysim.Scenario("step", pysim.Step(), duration=10.0)
+>>> result = pysim.simulate(controllers.make("pid"), scenario)   # doctest: +SKIP
+>>> result.status                                                   # doctest: +SKIP
+'ok'
+"""
+from .references import Reference, Step, Helix, FigureEight, LeeBenchmark, make_reference
+from .result import SimulationResult, STATE_NAMES
+from .scenario import Scenario, DivergenceBounds
+
+__all__ = ["Reference", "Step", "Helix", "FigureEight", "LeeBenchmark", "make_reference",
+           "SimulationResult", "STATE_NAMES", "Scenario", "DivergenceBounds"]

@@ -1,0 +1,175 @@
+"""The result of one closed-loop run: named time series with units.
+
+Sample k holds the state at ``time[k]`` and the command the controller computed
+from it, which the plant then held over ``[time[k], time[k+1])`` (zero-order hold).
+A run that diverged is truncated at the last finite sample and carries
+``status == "diverged"``, the time and the reason.
+
+Examples
+--------
+>>> # result = pysim.simulate(controllers.make("pid"), scenario)
+>>> # result.signal("x"), result.units["x"]  ->  array, "m"
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .references import ROWS, ORDERS
+
+STATE_NAMES = ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
+               "z", "z_dot", "x", "x_dot", "y", "y_dot")
+STATE_UNITS = ("rad", "rad/s", "rad", "rad/s", "rad", "rad/s", "m", "m/s", "m", "m/s", "m", "m/s")
+INPUT_NAMES = ("U1", "U2", "U3", "U4")
+INPUT_UNITS = ("N", "N.m", "N.m", "N.m")
+DISTURBANCE_NAMES = ("Fd_x", "Fd_y", "Fd_z", "Md_x", "Md_y", "Md_z")
+DISTURBANCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+ROTOR_NAMES = ("Omega1", "Omega2", "Omega3", "Omega4")
+
+STATUS_OK = "ok"
+STATUS_DIVERGED = "diverged"
+
+
+def reference_column(row: str, order: int) -> str:
+    """Column name of a reference signal: ``x_ref``, ``x_ref_d1`` ... ``psi_ref_d4``."""
+    return f"{row}_ref" if order == 0 else f"{row}_ref_d{order}"
+
+
+def _reference_units() -> dict[str, str]:
+    units = {}
+    for row in ROWS:
+        base = "rad" if row == "psi" else "m"
+        for order in range(ORDERS):
+            units[reference_column(row, order)] = base if order == 0 else f"{base}/s{order if order > 1 else ''}"
+    return units
+
+
+def _column_units() -> dict[str, str]:
+    units = {"time": "s"}
+    units.update(zip(STATE_NAMES, STATE_UNITS))
+    units.update(_reference_units())
+    units.update(zip(INPUT_NAMES, INPUT_UNITS))
+    units.update({f"{n}_applied": u for n, u in zip(INPUT_NAMES, INPUT_UNITS)})
+    units.update({n: "rad/s" for n in ROTOR_NAMES})
+    units.update(zip(DISTURBANCE_NAMES, DISTURBANCE_UNITS))
+    return units
+
+
+UNITS = _column_units()
+"""Unit of every column of a result, by column name."""
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one closed-loop run.
+
+    Attributes
+    ----------
+    controller, scenario : str
+        Names of the controller and the scenario.
+    time : ndarray, shape (N,)
+        Sample times [s].
+    states : ndarray, shape (N, 12)
+        The 12 states in :data:`STATE_NAMES` order (SI units, angles in rad).
+    reference : ndarray, shape (N, 4, 5)
+        Reference rows x, y, z, psi with derivatives 0..4.
+    u_commanded : ndarray, shape (N, 4)
+        U1..U4 as the controller computed them [N, N m].
+    u_applied : ndarray, shape (N, 4)
+        U1..U4 as the plant applied them after saturation and rotor faults.
+    rotor_speeds : ndarray, shape (N, 4)
+        Omega1..Omega4 [rad/s].
+    disturbance : ndarray, shape (N, 6)
+        Fd_x, Fd_y, Fd_z [N, world frame], Md_x, Md_y, Md_z [N m, body frame].
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    diverged_at : float or None
+        Time [s] of divergence.
+    reason : str
+        Why the run diverged ("" if it did not).
+    metadata : dict
+        Free-form settings of the run (parameters, control step, ...).
+    """
+
+    controller: str
+    scenario: str
+    time: np.ndarray
+    states: np.ndarray
+    reference: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    rotor_speeds: np.ndarray
+    disturbance: np.ndarray
+    status: str = STATUS_OK
+    diverged_at: float | None = None
+    reason: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    units = UNITS
+
+    @property
+    def diverged(self) -> bool:
+        """True if the run ended early because the closed loop diverged."""
+        return self.status == STATUS_DIVERGED
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every signal as a 1-D array, by column name (see :data:`UNITS`)."""
+        cols = {"time": self.time}
+        cols.update({n: self.states[:, i] for i, n in enumerate(STATE_NAMES)})
+        for r, row in enumerate(ROWS):
+            for k in range(ORDERS):
+                cols[reference_column(row, k)] = self.reference[:, r, k]
+        cols.update({n: self.u_commanded[:, i] for i, n in enumerate(INPUT_NAMES)})
+        cols.update({f"{n}_applied": self.u_applied[:, i] for i, n in enumerate(INPUT_NAMES)})
+        cols.update({n: self.rotor_speeds[:, i] for i, n in enumerate(ROTOR_NAMES)})
+        cols.update({n: self.disturbance[:, i] for i, n in enumerate(DISTURBANCE_NAMES)})
+        return cols
+
+    def signal(self, name: str) -> np.ndarray:
+        """One signal by column name, e.g. ``"x"``, ``"x_ref"``, ``"U2_applied"``, ``"Omega3"``."""
+        cols = self.columns()
+        try:
+            return cols[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; available: {list(cols)}") from None
+
+    def _info(self) -> dict:
+        return {"controller": self.controller, "scenario": self.scenario, "status": self.status,
+                "diverged_at": self.diverged_at, "reason": self.reason, "metadata": self.metadata}
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write all signals as CSV (header: column names, as ``fmpy.util.read_csv`` reads).
+
+        Run information (status, reason, ...) goes to a JSON file beside it,
+        ``<path>.json``, so the CSV stays plain numbers.
+        """
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cols = self.columns()
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(cols), comments="")
+        path.with_suffix(path.suffix + ".json").write_text(
+            json.dumps({**self._info(), "units": self.units}, indent=1, default=str))
+        return path
+
+    def to_npz(self, path: str | Path) -> Path:
+        """Write the result to a compressed NPZ file that :meth:`from_npz` reads back."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, time=self.time, states=self.states, reference=self.reference,
+                            u_commanded=self.u_commanded, u_applied=self.u_applied,
+                            rotor_speeds=self.rotor_speeds, disturbance=self.disturbance,
+                            info=np.array(json.dumps(self._info(), default=str)))
+        return path
+
+    @classmethod
+    def from_npz(cls, path: str | Path) -> "SimulationResult":
+        """Read a result written by :meth:`to_npz`."""
+        with np.load(path, allow_pickle=False) as data:
+            info = json.loads(str(data["info"]))
+            arrays = {k: data[k] for k in ("time", "states", "reference", "u_commanded",
+                                           "u_applied", "rotor_speeds", "disturbance")}
+        return cls(**arrays, **info)
