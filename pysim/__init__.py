@@ -12,6 +12,9 @@ Examples
 from .references import Reference, Step, Helix, FigureEight, LeeBenchmark, make_reference
 from .result import SimulationResult, STATE_NAMES
 from .scenario import Scenario, DivergenceBounds
+from .plant import Plant, PlantError, default_fmu, linearize
+from .engine import simulate
 
 __all__ = ["Reference", "Step", "Helix", "FigureEight", "LeeBenchmark", "make_reference",
-           "SimulationResult", "STATE_NAMES", "Scenario", "DivergenceBounds"]
+           "SimulationResult", "STATE_NAMES", "Scenario", "DivergenceBounds",
+           "Plant", "PlantError", "default_fmu", "linearize", "simulate"]

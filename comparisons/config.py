@@ -1,0 +1,586 @@
+"""Scenario files: a comparison study as TOML data, read and checked.
+
+:func:`load` reads a file into a :class:`Study`; anything wrong raises
+:class:`ConfigError` whose message names the file, the key (dotted path), the
+value and what is allowed. The schema is documented in ``comparisons/README.md``;
+``comparisons/scenarios/paper.toml`` is the paper's study.
+
+Units are SI throughout the file (s, m, rad, N, N m): angles in radians, even
+where the report shows degrees.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import MetricSettings
+
+PAPER_TOML = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
+"""The paper's study."""
+
+CONTROLLER_NAMES = ("pid", "lqr", "fbl_pp", "fbl_lqr", "smc", "msmc")
+"""The six controllers (the same as ``controllers.NAMES``)."""
+
+MODEL_FIELDS = ("m", "l", "Ix", "Iy", "Iz", "Jr", "b", "d", "g")
+"""Plant parameters the controllers know (``controllers.QuadrotorParams`` fields)."""
+
+DISTURBANCE_KINDS = ("constant", "gust")
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+class ConfigError(ValueError):
+    """A scenario file is invalid; the message says where, what and what is allowed."""
+
+
+# -- small checkers -------------------------------------------------------------------------------
+
+class _Checker:
+    """Checks values of one file, prefixing every message with the file name."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, message: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {message}")
+
+    def table(self, value: Any, key: str, allowed: tuple[str, ...] | None) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(f"{key} = {value!r}: must be a table")
+        if allowed is not None:
+            for name in value:
+                if name not in allowed:
+                    where = f"{key}.{name}" if key else name
+                    raise self.fail(f"unknown key {where!r}; allowed in {key or 'the top level'}: "
+                                    f"{', '.join(allowed)}")
+        return value
+
+    def number(self, value: Any, key: str, *, minimum: float | None = None, strict: bool = False,
+               maximum: float | None = None, unit: str = "") -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(f"{key} = {value!r}: must be a finite number{' [' + unit + ']' if unit else ''}")
+        u = f" {unit}" if unit else ""
+        if minimum is not None and (value <= minimum if strict else value < minimum):
+            raise self.fail(f"{key} = {value!r}{u}: must be {'>' if strict else '>='} {minimum:g}{u}")
+        if maximum is not None and value > maximum:
+            raise self.fail(f"{key} = {value!r}{u}: must be <= {maximum:g}{u}")
+        return float(value)
+
+    def string(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(f"{key} = {value!r}: must be a string")
+        if choices is not None and value not in choices:
+            raise self.fail(f"{key} = {value!r}: unknown; allowed: {', '.join(choices)}")
+        return value
+
+    def boolean(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(f"{key} = {value!r}: must be true or false")
+        return value
+
+    def vector(self, value: Any, key: str, length: int, unit: str = "") -> tuple[float, ...]:
+        if not isinstance(value, list) or len(value) != length:
+            raise self.fail(f"{key} = {value!r}: must be a list of {length} numbers{' [' + unit + ']' if unit else ''}")
+        return tuple(self.number(v, f"{key}[{i}]", unit=unit) for i, v in enumerate(value))
+
+    def name(self, value: str, key: str) -> str:
+        if not NAME_PATTERN.match(value):
+            raise self.fail(f"{key}: name {value!r} must use only letters, digits, '_' and '-' "
+                            "(it names output files)")
+        return value
+
+    def controllers(self, value: Any, key: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value:
+            raise self.fail(f"{key} = {value!r}: must be a non-empty list of controller names "
+                            f"({', '.join(CONTROLLER_NAMES)})")
+        for i, name in enumerate(value):
+            self.string(name, f"{key}[{i}]", CONTROLLER_NAMES)
+        if len(set(value)) != len(value):
+            raise self.fail(f"{key} = {value!r}: lists a controller twice")
+        return tuple(value)
+
+
+# -- FMU parameters -----------------------------------------------------------------------------
+
+def fmu_parameters() -> dict[str, dict]:
+    """The FMU's settable parameters by name: ``type`` (Real/Boolean), ``start``, ``unit``,
+    ``min``, ``max``, ``description``. Initial-state parameters (``x_0`` ...) are left out:
+    a scenario sets them through ``initial_state``."""
+    try:
+        from fmu import variables as fv
+        rows = [v for v in fv.VARIABLES if v.causality == "parameter"]
+        out = {v.name: {"type": v.type, "start": v.start, "unit": v.unit, "min": v.min, "max": v.max,
+                        "description": v.description} for v in rows}
+    except ImportError:  # an installed FMU without the repository's table: read its modelDescription
+        from fmpy import read_model_description
+        import pysim
+        md = read_model_description(str(pysim.default_fmu()))
+        out = {v.name: {"type": v.type, "start": v.start, "unit": v.unit, "min": v.min, "max": v.max,
+                        "description": v.description}
+               for v in md.modelVariables if v.causality == "parameter"}
+    state_initials = {f"{n}_0" for n in ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
+                                         "z", "z_dot", "x", "x_dot", "y", "y_dot")}
+    return {k: v for k, v in out.items() if k not in state_initials}
+
+
+def _check_plant(ck: _Checker, value: Any, key: str, params: dict[str, dict]) -> dict:
+    table = ck.table(value, key, None)
+    out = {}
+    for name, v in table.items():
+        if name not in params:
+            raise ck.fail(f"{key}.{name}: unknown FMU parameter {name!r}; allowed: {', '.join(params)}")
+        spec = params[name]
+        if spec["type"] == "Boolean":
+            out[name] = ck.boolean(v, f"{key}.{name}")
+        else:
+            lo = spec.get("min")
+            lo = float(lo) if lo is not None else None
+            hi = spec.get("max")
+            hi = float(hi) if hi is not None else None
+            number = ck.number(v, f"{key}.{name}", minimum=lo, maximum=hi, unit=spec.get("unit") or "")
+            if lo is None and name in MODEL_FIELDS and number <= 0:
+                raise ck.fail(f"{key}.{name} = {v!r}: must be > 0")
+            out[name] = number
+    return out
+
+
+def _check_model(ck: _Checker, value: Any, key: str) -> dict:
+    table = ck.table(value, key, MODEL_FIELDS)
+    return {name: ck.number(v, f"{key}.{name}", minimum=0.0, strict=name != "Jr") for name, v in table.items()}
+
+
+def _gain_fields(controller: str) -> dict[str, Any] | None:
+    """Gain names and defaults of a controller, or None if the controllers package is missing."""
+    try:
+        import controllers
+        cls = controllers.GAINS[controller]
+    except (ImportError, AttributeError, KeyError):
+        return None
+    return {f.name: getattr(cls(), f.name) for f in fields(cls)}
+
+
+def _check_gains(ck: _Checker, value: Any, key: str) -> dict:
+    table = ck.table(value, key, CONTROLLER_NAMES)
+    out = {}
+    for ctrl, overrides in table.items():
+        sub = f"{key}.{ctrl}"
+        overrides = ck.table(overrides, sub, None)
+        known = _gain_fields(ctrl)
+        for gain, v in overrides.items():
+            if known is not None and gain not in known:
+                raise ck.fail(f"unknown gain {sub}.{gain}; allowed for {ctrl}: {', '.join(known)}")
+            default = known.get(gain) if known is not None else None
+            if isinstance(default, bool):
+                ck.boolean(v, f"{sub}.{gain}")
+            elif isinstance(default, (tuple, list)):
+                if not isinstance(v, list):
+                    raise ck.fail(f"{sub}.{gain} = {v!r}: must be a list of {len(default)} numbers")
+                ck.vector(v, f"{sub}.{gain}", len(default))
+            elif isinstance(v, list):
+                for i, item in enumerate(v):
+                    ck.number(item, f"{sub}.{gain}[{i}]")
+            else:
+                ck.number(v, f"{sub}.{gain}")
+        out[ctrl] = {g: (tuple(v) if isinstance(v, list) else v) for g, v in overrides.items()}
+    return out
+
+
+def _merge_gains(*layers: dict) -> dict:
+    out: dict[str, dict] = {}
+    for layer in layers:
+        for ctrl, overrides in layer.items():
+            out.setdefault(ctrl, {}).update(overrides)
+    return out
+
+
+# -- the study ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A world-frame force [N] and body torque [N m] over a time window.
+
+    ``constant``: the full value on ``[start, end)``. ``gust``: a (1 - cos) pulse
+    rising from 0 at ``start`` to the full value half-way and back to 0 at ``end``.
+    """
+
+    kind: str
+    force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start: float = 0.0
+    end: float = math.inf
+
+    def samples(self, times: np.ndarray) -> np.ndarray:
+        """Values on a time grid, shape (N, 6): Fd_x, Fd_y, Fd_z, Md_x, Md_y, Md_z."""
+        times = np.asarray(times, dtype=float)
+        inside = (times >= self.start) & (times < self.end)
+        if self.kind == "gust":
+            shape = 0.5 * (1.0 - np.cos(2.0 * math.pi * (times - self.start) / (self.end - self.start)))
+        else:
+            shape = np.ones_like(times)
+        shape = np.where(inside, shape, 0.0)
+        return shape[:, None] * np.array(self.force + self.torque)[None, :]
+
+    def describe(self) -> str:
+        end = "end" if math.isinf(self.end) else f"{self.end:g} s"
+        parts = []
+        if any(self.force):
+            parts.append(f"force ({', '.join(f'{v:g}' for v in self.force)}) N")
+        if any(self.torque):
+            parts.append(f"torque ({', '.join(f'{v:g}' for v in self.torque)}) N m")
+        return f"{self.kind} {' + '.join(parts) or 'zero'} from {self.start:g} s to {end}"
+
+
+@dataclass(frozen=True)
+class DisturbanceSum:
+    """The sum of a scenario's disturbances, a picklable ``times -> (N, 6)`` function."""
+
+    parts: tuple[Disturbance, ...]
+
+    def __call__(self, times: np.ndarray) -> np.ndarray:
+        out = np.zeros((np.asarray(times).size, 6))
+        for part in self.parts:
+            out += part.samples(times)
+        return out
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A variant run of every scenario (e.g. ideal actuators, saturation on)."""
+
+    name: str
+    label: str
+    plant: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One scenario of a study, as read from the file (before merging with a variant)."""
+
+    name: str
+    label: str
+    reference: dict
+    duration: float
+    control_step: float
+    controllers: tuple[str, ...]
+    plant: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)
+    initial_state: dict = field(default_factory=dict)
+    disturbances: tuple[Disturbance, ...] = ()
+    bounds: dict = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        """Reference kind: ``step``, ``helix``, ``figure_eight`` or ``lee``."""
+        return self.reference["kind"]
+
+    @property
+    def is_step(self) -> bool:
+        return self.kind == "step"
+
+    def make_reference(self):
+        import pysim
+        settings = {k: v for k, v in self.reference.items() if k != "kind"}
+        return pysim.make_reference(self.kind, **settings)
+
+    def build(self, plant: dict):
+        """The :class:`pysim.Scenario` of this scenario with the merged FMU parameters ``plant``."""
+        import pysim
+        return pysim.Scenario(name=self.name, reference=self.make_reference(), duration=self.duration,
+                              control_step=self.control_step, parameters=dict(plant),
+                              initial_state=dict(self.initial_state),
+                              disturbance=DisturbanceSum(self.disturbances) if self.disturbances else None,
+                              bounds=pysim.DivergenceBounds(**self.bounds))
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: a controller on a scenario in a variant, everything merged."""
+
+    index: int
+    variant: str
+    scenario: ScenarioSpec
+    controller: str
+    plant: dict
+    model: dict
+    gains: dict
+
+    @property
+    def key(self) -> str:
+        return f"{self.variant}/{self.scenario.name}/{self.controller}"
+
+    @property
+    def file_stem(self) -> str:
+        return f"{self.variant}__{self.scenario.name}__{self.controller}"
+
+
+@dataclass(frozen=True)
+class ReportSettings:
+    """The ``[report]`` table."""
+
+    compare_to_paper: bool = True
+    chatter_scenario: str | None = None
+    chatter_window: tuple[float, float] | None = None
+    almost_no_overshoot_pct: float = 1.0
+    small_overshoot_pct: float = 10.0
+    dpi: int = 100
+
+
+@dataclass(frozen=True)
+class Study:
+    """A whole comparison: variants x scenarios x controllers."""
+
+    name: str
+    title: str
+    description: str
+    source: str
+    controllers: tuple[str, ...]
+    plant: dict
+    model: dict
+    gains: dict
+    variants: tuple[Variant, ...]
+    scenarios: tuple[ScenarioSpec, ...]
+    metrics: MetricSettings
+    report: ReportSettings
+
+    def jobs(self) -> list[Job]:
+        """Every run, in a fixed order (variant, scenario, controller)."""
+        out = []
+        for variant in self.variants:
+            for sc in self.scenarios:
+                plant = {**self.plant, **variant.plant, **sc.plant}
+                model = {k: v for k, v in plant.items() if k in MODEL_FIELDS}
+                model.update({**self.model, **variant.model, **sc.model})
+                gains = _merge_gains(self.gains, variant.gains, sc.gains)
+                for ctrl in sc.controllers:
+                    out.append(Job(len(out), variant.name, sc, ctrl, plant, model, dict(gains.get(ctrl, {}))))
+        return out
+
+    def variant(self, name: str) -> Variant:
+        return next(v for v in self.variants if v.name == name)
+
+
+# -- reading ----------------------------------------------------------------------------------------
+
+TOP_KEYS = ("study", "metrics", "report", "plant", "model", "gains", "variants", "scenarios")
+STUDY_KEYS = ("name", "title", "description", "controllers", "control_step")
+METRIC_KEYS = ("settling_band", "rise_limits", "steady_state_window", "transient")
+REPORT_KEYS = ("compare_to_paper", "chatter_scenario", "chatter_window", "almost_no_overshoot_pct", "small_overshoot_pct", "dpi")
+VARIANT_KEYS = ("label", "plant", "model", "gains")
+SCENARIO_KEYS = ("label", "reference", "duration", "control_step", "controllers", "plant", "model", "gains",
+                 "initial_state", "disturbances", "bounds")
+DISTURBANCE_KEYS = ("kind", "force", "torque", "start", "end")
+BOUND_KEYS = ("max_tilt", "max_position_error")
+REFERENCE_KINDS = ("step", "helix", "figure_eight", "lee")
+STATE_NAMES = ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot", "z", "z_dot", "x", "x_dot", "y", "y_dot")
+
+
+def _reference(ck: _Checker, value: Any, key: str) -> dict:
+    table = ck.table(value, key, None)
+    if "kind" not in table:
+        raise ck.fail(f"{key}.kind is missing; allowed: {', '.join(REFERENCE_KINDS)}")
+    kind = ck.string(table["kind"], f"{key}.kind", REFERENCE_KINDS)
+    import pysim
+    cls = pysim.references.REFERENCES[kind]
+    allowed = tuple(cls.__dataclass_fields__)
+    for name, v in table.items():
+        if name == "kind":
+            continue
+        if name not in allowed:
+            raise ck.fail(f"unknown key {key}.{name!r} for a {kind} reference; allowed: kind, {', '.join(allowed)}")
+        if name in ("initial", "center"):
+            ck.vector(v, f"{key}.{name}", 4 if name == "initial" else 2)
+        else:
+            ck.number(v, f"{key}.{name}")
+    settings = {k: v for k, v in table.items() if k != "kind"}
+    try:
+        pysim.make_reference(kind, **{k: (list(v) if isinstance(v, list) else v) for k, v in settings.items()})
+    except ValueError as exc:
+        raise ck.fail(f"{key}: {exc}") from None
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in table.items()}
+
+
+def _disturbances(ck: _Checker, value: Any, key: str, duration: float) -> tuple[Disturbance, ...]:
+    if not isinstance(value, list):
+        raise ck.fail(f"{key} = {value!r}: must be an array of tables ([[{key}]])")
+    out = []
+    for i, item in enumerate(value):
+        sub = f"{key}[{i}]"
+        item = ck.table(item, sub, DISTURBANCE_KEYS)
+        if "kind" not in item:
+            raise ck.fail(f"{sub}.kind is missing; allowed: {', '.join(DISTURBANCE_KINDS)}")
+        kind = ck.string(item["kind"], f"{sub}.kind", DISTURBANCE_KINDS)
+        force = ck.vector(item.get("force", [0.0, 0.0, 0.0]), f"{sub}.force", 3, "N")
+        torque = ck.vector(item.get("torque", [0.0, 0.0, 0.0]), f"{sub}.torque", 3, "N m")
+        start = ck.number(item.get("start", 0.0), f"{sub}.start", minimum=0.0, unit="s")
+        end = ck.number(item["end"], f"{sub}.end", unit="s") if "end" in item else math.inf
+        if end <= start:
+            raise ck.fail(f"{sub}.end = {end!r} s: must be > start = {start!r} s")
+        if kind == "gust" and math.isinf(end):
+            raise ck.fail(f"{sub}: a gust needs an end time ({sub}.end, in s)")
+        if start >= duration:
+            raise ck.fail(f"{sub}.start = {start!r} s: must be < the scenario's duration {duration!r} s")
+        out.append(Disturbance(kind, force, torque, start, end))
+    return tuple(out)
+
+
+def _scenario(ck: _Checker, name: str, value: Any, defaults: dict, params: dict) -> ScenarioSpec:
+    key = f"scenarios.{name}"
+    ck.name(name, key)
+    table = ck.table(value, key, SCENARIO_KEYS)
+    for required in ("reference", "duration"):
+        if required not in table:
+            raise ck.fail(f"{key}.{required} is missing")
+    reference = _reference(ck, table["reference"], f"{key}.reference")
+    duration = ck.number(table["duration"], f"{key}.duration", minimum=0.0, strict=True, unit="s")
+    if "control_step" in table:
+        step_key = f"{key}.control_step"
+        control_step = ck.number(table["control_step"], step_key, minimum=0.0, strict=True, unit="s")
+    else:
+        step_key = "study.control_step"
+        control_step = defaults["control_step"]
+    ratio = duration / control_step
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+        raise ck.fail(f"{step_key} = {control_step!r} s does not divide {key}.duration = {duration!r} s "
+                      "into whole steps; allowed: a control step with duration / control_step an integer")
+    controllers = (ck.controllers(table["controllers"], f"{key}.controllers") if "controllers" in table
+                   else defaults["controllers"])
+    initial = ck.table(table.get("initial_state", {}), f"{key}.initial_state", STATE_NAMES)
+    initial = {n: ck.number(v, f"{key}.initial_state.{n}") for n, v in initial.items()}
+    bounds = ck.table(table.get("bounds", {}), f"{key}.bounds", BOUND_KEYS)
+    bounds = {n: ck.number(v, f"{key}.bounds.{n}", minimum=0.0, strict=True,
+                           unit="rad" if n == "max_tilt" else "m") for n, v in bounds.items()}
+    if reference["kind"] == "step" and reference.get("t_step", 0.0) >= duration:
+        raise ck.fail(f"{key}.reference.t_step = {reference['t_step']!r} s: must be < duration = {duration!r} s")
+    return ScenarioSpec(
+        name=name,
+        label=ck.string(table.get("label", name), f"{key}.label"),
+        reference=reference, duration=duration, control_step=control_step, controllers=controllers,
+        plant=_check_plant(ck, table.get("plant", {}), f"{key}.plant", params),
+        model=_check_model(ck, table.get("model", {}), f"{key}.model"),
+        gains=_check_gains(ck, table.get("gains", {}), f"{key}.gains"),
+        initial_state=initial,
+        disturbances=_disturbances(ck, table.get("disturbances", []), f"{key}.disturbances", duration),
+        bounds=bounds,
+    )
+
+
+def parse(data: dict, source: str = "<scenario>") -> Study:
+    """Check a parsed TOML document and build the :class:`Study`; raises :class:`ConfigError`."""
+    ck = _Checker(source)
+    ck.table(data, "", TOP_KEYS)
+    params = fmu_parameters()
+
+    st = ck.table(data.get("study", {}), "study", STUDY_KEYS)
+    name = ck.name(ck.string(st.get("name", Path(source).stem), "study.name"), "study.name")
+    controllers = ck.controllers(st["controllers"], "study.controllers") if "controllers" in st else CONTROLLER_NAMES
+    control_step = ck.number(st.get("control_step", 1e-3), "study.control_step", minimum=0.0, strict=True, unit="s")
+
+    mt = ck.table(data.get("metrics", {}), "metrics", METRIC_KEYS)
+    base = MetricSettings()
+    rise = mt.get("rise_limits", list(base.rise_limits))
+    rise = ck.vector(rise, "metrics.rise_limits", 2)
+    if not 0.0 <= rise[0] < rise[1] <= 1.0:
+        raise ck.fail(f"metrics.rise_limits = {list(rise)!r}: must be [low, high] with 0 <= low < high <= 1")
+    metrics = MetricSettings(
+        settling_band=ck.number(mt.get("settling_band", base.settling_band), "metrics.settling_band",
+                                minimum=0.0, strict=True, maximum=1.0),
+        rise_limits=rise,
+        steady_state_window=ck.number(mt.get("steady_state_window", base.steady_state_window),
+                                      "metrics.steady_state_window", minimum=0.0, strict=True, unit="s"),
+        transient=ck.number(mt.get("transient", base.transient), "metrics.transient", minimum=0.0, unit="s"),
+    )
+
+    rp = ck.table(data.get("report", {}), "report", REPORT_KEYS)
+    window = None
+    if "chatter_window" in rp:
+        window = ck.vector(rp["chatter_window"], "report.chatter_window", 2, "s")
+        if not 0.0 <= window[0] < window[1]:
+            raise ck.fail(f"report.chatter_window = {list(window)!r}: must be [start, end] s with 0 <= start < end")
+    defaults = ReportSettings()
+    dpi = rp.get("dpi", defaults.dpi)
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or not 30 <= dpi <= 600:
+        raise ck.fail(f"report.dpi = {dpi!r}: must be an integer from 30 to 600")
+    report = ReportSettings(
+        compare_to_paper=ck.boolean(rp.get("compare_to_paper", defaults.compare_to_paper), "report.compare_to_paper"),
+        chatter_scenario=ck.string(rp["chatter_scenario"], "report.chatter_scenario") if "chatter_scenario" in rp else None,
+        chatter_window=window,
+        almost_no_overshoot_pct=ck.number(rp.get("almost_no_overshoot_pct", defaults.almost_no_overshoot_pct),
+                                          "report.almost_no_overshoot_pct", minimum=0.0, unit="%"),
+        small_overshoot_pct=ck.number(rp.get("small_overshoot_pct", defaults.small_overshoot_pct),
+                                      "report.small_overshoot_pct", minimum=0.0, unit="%"),
+        dpi=dpi,
+    )
+
+    plant = _check_plant(ck, data.get("plant", {}), "plant", params)
+    model = _check_model(ck, data.get("model", {}), "model")
+    gains = _check_gains(ck, data.get("gains", {}), "gains")
+
+    vt = ck.table(data.get("variants", {"default": {"label": "Default"}}), "variants", None)
+    if not vt:
+        raise ck.fail("variants: the table is empty; define at least one variant or leave the table out")
+    variants = []
+    for vname, v in vt.items():
+        key = f"variants.{vname}"
+        ck.name(vname, key)
+        v = ck.table(v, key, VARIANT_KEYS)
+        variants.append(Variant(vname, ck.string(v.get("label", vname), f"{key}.label"),
+                                _check_plant(ck, v.get("plant", {}), f"{key}.plant", params),
+                                _check_model(ck, v.get("model", {}), f"{key}.model"),
+                                _check_gains(ck, v.get("gains", {}), f"{key}.gains")))
+
+    sc = ck.table(data.get("scenarios", {}), "scenarios", None)
+    if not sc:
+        raise ck.fail("scenarios: no scenario defined; add at least one [scenarios.NAME] table")
+    defaults_sc = {"control_step": control_step, "controllers": controllers}
+    scenarios = tuple(_scenario(ck, n, v, defaults_sc, params) for n, v in sc.items())
+    if report.chatter_scenario is not None and report.chatter_scenario not in sc:
+        raise ck.fail(f"report.chatter_scenario = {report.chatter_scenario!r}: unknown scenario; allowed: "
+                      f"{', '.join(sc)}")
+
+    study = Study(name=name, title=ck.string(st.get("title", f"Controller comparison: {name}"), "study.title"),
+                  description=ck.string(st.get("description", ""), "study.description"), source=source,
+                  controllers=controllers, plant=plant, model=model, gains=gains, variants=tuple(variants),
+                  scenarios=scenarios, metrics=metrics, report=report)
+    _check_controllers_build(ck, study)
+    return study
+
+
+def _check_controllers_build(ck: _Checker, study: Study) -> None:
+    """Build every controller once with its merged gains and model, so bad values fail now."""
+    try:
+        import controllers
+    except ImportError:
+        return
+    seen = set()
+    for job in study.jobs():
+        sig = (job.controller, repr(sorted(job.gains.items())), repr(sorted(job.model.items())))
+        if sig in seen:
+            continue
+        seen.add(sig)
+        try:
+            controllers.make(job.controller, job.model, **job.gains)
+        except (ValueError, TypeError) as exc:
+            raise ck.fail(f"controller {job.controller!r} in {job.key} (gains {job.gains}, model {job.model}): "
+                          f"{exc}") from None
+
+
+def load(path: str | Path) -> Study:
+    """Read and check a scenario file; raises :class:`ConfigError` (file missing, bad TOML, bad value)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the scenario file: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return parse(data, str(path))

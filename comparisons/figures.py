@@ -1,0 +1,259 @@
+"""The report's figures, drawn with matplotlib's Agg backend into PNG bytes.
+
+Each function takes plain data (arrays in SI units; angles in rad) and returns
+the PNG. Every controller keeps one colour in every figure (:data:`COLORS`); a
+diverged run is drawn up to its divergence, ends in a cross and says so in the
+legend; a run that failed with an error is listed in the legend without a line.
+Angles are converted to degrees here, for display only.
+"""
+from __future__ import annotations
+
+import io
+import math
+
+import matplotlib
+matplotlib.use("Agg")
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLORS = {"pid": "#1f77b4", "lqr": "#ff7f0e", "fbl_pp": "#2ca02c", "fbl_lqr": "#d62728",
+          "smc": "#9467bd", "msmc": "#17becf"}
+"""One colour per controller, in every figure."""
+REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+AXIS_NAMES = {"x": "x", "y": "y", "z": "z", "psi": "ψ"}
+
+RUN_STYLE = {"linewidth": 1.4}
+
+
+MAX_POINTS = 2500
+"""Whole-run lines are thinned to about this many points (zoomed windows are drawn in full)."""
+
+
+def _figure(width: float, height: float, **margins: float) -> Figure:
+    """A figure with fixed margins (fractions; much faster than a layout engine)."""
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(**{"left": 0.09, "right": 0.98, "bottom": 0.12, "top": 0.9, **margins})
+    return fig
+
+
+def _thin(*arrays):
+    """Every k-th sample (and the last) so a line has at most about MAX_POINTS points."""
+    n = len(arrays[0])
+    if n <= MAX_POINTS:
+        return arrays
+    idx = np.unique(np.r_[np.arange(0, n, int(math.ceil(n / MAX_POINTS))), n - 1])
+    return tuple(np.asarray(a)[idx] for a in arrays)
+
+
+def _png(fig: Figure, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def _style(ax, xlabel: str, ylabel: str, title: str | None = None) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.grid(True, alpha=0.35)
+
+
+def _display(axis: str, values):
+    """Values of an axis for display: psi in degrees, positions in metres."""
+    values = np.asarray(values, dtype=float)
+    return np.degrees(values) if axis == "psi" else values
+
+
+def _unit(axis: str) -> str:
+    return "deg" if axis == "psi" else "m"
+
+
+def _legend_label(run: dict) -> str:
+    label = run["label"]
+    if run["status"] == "diverged":
+        at = run.get("diverged_at")
+        return f"{label} (diverged at {at:.2f} s)" if at is not None else f"{label} (diverged)"
+    if run["status"] == "error":
+        return f"{label} (error: no data)"
+    return label
+
+
+def _plot_run(ax, run: dict, x, y, thin: bool = True, **kw) -> None:
+    """One run's line in its colour; a cross where a diverged run ends; a legend-only entry for errors."""
+    color = COLORS.get(run["name"], None)
+    if run["status"] == "error" or x is None or len(x) == 0:
+        ax.plot([], [], color=color, linestyle=":", label=_legend_label(run))
+        return
+    xs, ys = _thin(x, y) if thin else (x, y)
+    ax.plot(xs, ys, color=color, label=_legend_label(run), **{**RUN_STYLE, **kw})
+    if run["status"] == "diverged":
+        ax.plot([x[-1]], [y[-1]], marker="X", markersize=10, color=color, markeredgecolor="black")
+
+
+def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: float = 0.02,
+                 title: str = "", dpi: int = 100) -> bytes:
+    """Step response of one axis for every controller (the paper's Figures 13-16).
+
+    ``runs``: dicts with ``name``, ``label``, ``status``, ``diverged_at`` and
+    ``time``, ``y`` (SI). ``reference``: ``time``, ``y`` of the commanded value.
+    The shaded band is +-``band`` of the step around the commanded final value.
+    """
+    fig = _figure(7.5, 4.2)
+    ax = fig.add_subplot()
+    if reference is not None:
+        t_ref, y_ref = np.asarray(reference["time"]), _display(axis, reference["y"])
+        ax.plot(t_ref, y_ref, label="reference", **REFERENCE_STYLE)
+        y0, y1 = float(reference.get("y_initial", y_ref[0])), float(y_ref[-1])
+        if axis == "psi":
+            y0 = math.degrees(float(reference.get("y_initial", 0.0)))
+        half = band * abs(y1 - y0)
+        ax.axhspan(y1 - half, y1 + half, color="0.5", alpha=0.15, label=f"±{100 * band:g} % band")
+    finite = []
+    for run in runs:
+        t = run.get("time")
+        y = None if t is None else _display(axis, run["y"])
+        _plot_run(ax, run, t, y)
+        if y is not None and len(y):
+            finite.append(y)
+    if reference is not None and finite:
+        # Keep the axes on the interesting range even if a diverged run flew off.
+        span = abs(y1 - y0) or 1.0
+        lo = min(min(y0, y1) - 0.6 * span, max(min(float(np.min(v)) for v in finite), min(y0, y1) - 0.6 * span))
+        hi = max(max(y0, y1) + 0.6 * span, min(max(float(np.max(v)) for v in finite), max(y0, y1) + 0.6 * span))
+        ax.set_ylim(lo, hi)
+    _style(ax, "time [s]", f"{AXIS_NAMES[axis]} [{_unit(axis)}]", title)
+    ax.legend(loc="lower right", fontsize=8, ncol=2)
+    return _png(fig, dpi)
+
+
+def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi: int = 100) -> bytes:
+    """One controller on a trajectory: 3-D path and reference, top view, position error over time.
+
+    ``run``: ``name``, ``label``, ``status``, ``diverged_at`` and the series ``time``,
+    ``x, y, z`` and ``x_ref, y_ref, z_ref`` [m].
+    """
+    fig = _figure(13.0, 4.4, left=0.02, right=0.99, bottom=0.13, top=0.86, wspace=0.28)
+    color = COLORS.get(run["name"])
+    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
+    ax_top = fig.add_subplot(1, 3, 2)
+    ax_err = fig.add_subplot(1, 3, 3)
+    has_data = run["status"] != "error" and run.get("time") is not None and len(run["time"]) > 0
+    if has_data:
+        t = np.asarray(run["time"])
+        x, y, z = (np.asarray(run[k]) for k in ("x", "y", "z"))
+        xr, yr, zr = (np.asarray(run[k]) for k in ("x_ref", "y_ref", "z_ref"))
+        ax3.plot(*_thin(xr, yr, zr), label="reference", **REFERENCE_STYLE)
+        ax3.plot(*_thin(x, y, z), color=color, label=_legend_label(run), **RUN_STYLE)
+        ax_top.plot(*_thin(xr, yr), label="reference", **REFERENCE_STYLE)
+        _plot_run(ax_top, run, x, y)
+        ax_top.plot([x[0]], [y[0]], marker="o", color=color, markersize=5, linestyle="none", label="start")
+        ex, ey, ez = x - xr, y - yr, z - zr
+        norm = np.sqrt(ex ** 2 + ey ** 2 + ez ** 2)
+        _plot_run(ax_err, {**run, "label": "|e|"}, t, norm)
+        for comp, name, style in ((ex, "e_x", ":"), (ey, "e_y", "-."), (ez, "e_z", (0, (1, 2)))):
+            ax_err.plot(*_thin(t, comp), color="0.35", linestyle=style, linewidth=0.9, label=name)
+        if transient is not None and transient > 0:
+            ax_err.axvspan(0, min(transient, float(t[-1])), color="0.5", alpha=0.12,
+                           label="transient (not in RMS)")
+        if run["status"] == "diverged":
+            ax3.scatter([x[-1]], [y[-1]], [z[-1]], marker="X", s=80, color=color, edgecolors="black")
+    else:
+        for ax in (ax_top, ax_err):
+            ax.text(0.5, 0.5, f"{run['label']}: no data\n({run['status']})", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=11, color="darkred")
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    ax3.set_title("3-D path")
+    if has_data:
+        ax3.legend(loc="upper left", fontsize=7)
+    _style(ax_top, "x [m]", "y [m]", "top view")
+    ax_top.set_aspect("equal", adjustable="datalim")
+    if has_data:
+        ax_top.legend(loc="best", fontsize=7)
+    _style(ax_err, "time [s]", "position error [m]", "position error")
+    if has_data:
+        ax_err.legend(loc="upper right", fontsize=7, ncol=2)
+    if title:
+        fig.suptitle(title)
+    return _png(fig, dpi)
+
+
+def error_overlay(runs: list[dict], title: str = "", transient: float | None = None, dpi: int = 100) -> bytes:
+    """Position error norm [m] of every controller on one trajectory (log scale)."""
+    fig = _figure(7.5, 4.2)
+    ax = fig.add_subplot()
+    for run in runs:
+        t = run.get("time")
+        if t is None or run["status"] == "error":
+            _plot_run(ax, run, None, None)
+            continue
+        e = np.sqrt(sum((np.asarray(run[k]) - np.asarray(run[f"{k}_ref"])) ** 2 for k in ("x", "y", "z")))
+        _plot_run(ax, run, np.asarray(t), np.maximum(e, 1e-6))
+    if transient:
+        ax.axvline(transient, color="0.4", linestyle=":", linewidth=1.0, label="end of transient")
+    ax.set_yscale("log")
+    _style(ax, "time [s]", "|position error| [m]", title)
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    return _png(fig, dpi)
+
+
+def chattering(runs: list[dict], window: tuple[float, float], title: str = "", dpi: int = 100) -> bytes:
+    """Roll and pitch torques U2, U3 of SMC and MSMC: whole run, and zoomed on ``window`` [s]."""
+    fig = _figure(12.0, 6.5, left=0.07, right=0.98, bottom=0.08, top=0.9, hspace=0.42, wspace=0.2)
+    axes = fig.subplots(2, 2)
+    for col, signal in enumerate(("U2", "U3")):
+        for row, zoom in enumerate((False, True)):
+            ax = axes[row][col]
+            for run in runs:
+                t = run.get("time")
+                if t is None or run["status"] == "error":
+                    _plot_run(ax, run, None, None)
+                    continue
+                t = np.asarray(t)
+                u = np.asarray(run[signal])
+                if zoom:
+                    keep = (t >= window[0]) & (t <= window[1])
+                    t, u = t[keep], u[keep]
+                _plot_run(ax, run, t, u, thin=not zoom, linewidth=1.0 if zoom else 0.8)
+            where = f", {window[0]:g}-{window[1]:g} s" if zoom else ", whole run"
+            _style(ax, "time [s]", f"{signal} [N m]", f"{signal} ({'roll' if signal == 'U2' else 'pitch'} torque){where}")
+            ax.legend(loc="upper right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _png(fig, dpi)
+
+
+def ranking(matrix: np.ndarray, metrics: list[str], labels: list[str], title: str = "", dpi: int = 100) -> bytes:
+    """Rank of every controller (columns) on every metric (rows): 1 = best; NaN = not ranked."""
+    n_rows, n_cols = matrix.shape
+    width, height = 1.1 * n_cols + 4.6, 0.3 * n_rows + 1.6
+    fig = _figure(width, height, left=3.0 / width, right=1 - 1.3 / width, bottom=0.2 / height,
+                  top=1 - 1.0 / height)
+    ax = fig.add_subplot()
+    masked = np.ma.masked_invalid(matrix)
+    cmap = matplotlib.colormaps["RdYlGn_r"].copy()
+    cmap.set_bad("0.85")
+    im = ax.imshow(masked, cmap=cmap, vmin=1, vmax=max(n_cols, 2), aspect="auto")
+    for i in range(n_rows):
+        for j in range(n_cols):
+            v = matrix[i, j]
+            ax.text(j, i, "–" if not np.isfinite(v) else f"{v:g}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(n_cols), labels)
+    ax.set_yticks(range(n_rows), metrics, fontsize=8)
+    ax.xaxis.tick_top()
+    fig.colorbar(im, ax=ax, label="rank (1 = best)", shrink=0.8, pad=0.02)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return _png(fig, dpi)
+
+
+def render(task: tuple[str, dict]) -> bytes:
+    """Draw one figure from ``(function name, keyword arguments)`` (a picklable pool task)."""
+    name, kwargs = task
+    if name not in {"step_overlay", "tracking_run", "error_overlay", "chattering", "ranking"}:
+        raise ValueError(f"unknown figure {name!r}")
+    return globals()[name](**kwargs)

@@ -1,0 +1,345 @@
+"""Performance metrics of one closed-loop run, computed from its time series.
+
+Every function takes plain arrays (SI units, angles in rad), so the same numbers
+come out of a :class:`pysim.SimulationResult` in memory and of its CSV file read
+back with ``fmpy.util.read_csv`` (see :func:`run_metrics`, which accepts either).
+
+Step response (the notes' section 6, as MATLAB ``stepinfo``)
+-----------------------------------------------------------
+For a step from ``y_initial`` (the output at the step time) to ``y_final`` (the
+*commanded* value, not the last sample), with the change ``dy = y_final - y_initial``
+and the normalised response ``n(t) = (y(t) - y_initial) / dy`` (which rises from
+0 to 1 whatever the sign of the step):
+
+- rise time: from the first time ``n`` reaches 0.1 to the first time it reaches 0.9;
+- overshoot: ``100 * max(0, max n - 1)`` percent, i.e. ``100 (peak - y_final) / |dy|``
+  with the peak taken on the far side of ``y_final`` (sign-aware for negative steps);
+- settling time: the last time ``|y - y_final|`` leaves the band ``2 % |dy|``, measured
+  from the step time; ``nan`` ("not settled") if the last sample is still outside;
+- steady-state error: ``|y_final - mean(y)|`` over the last ``steady_state_window``
+  seconds of the run.
+
+Crossing times are interpolated linearly between samples, so they do not move in
+steps of the control period. Rise and settling times are ``nan`` when the
+response never gets there.
+
+``control.step_info`` (python-control 0.10.2) computes the same three numbers, and
+:func:`step_info_control` calls it on the same data for a cross-check. What it
+lacks for our use: it assumes the response starts at 0 (we shift by
+``y_initial``), the step at the first sample (we shift the time), it takes
+``yfinal`` as "not given" when it is 0 (``if yfinal:``), and it does not
+interpolate: its rise time is a difference of sample times and its settling time
+the first sample after the last one outside the band, so each can differ from
+ours by up to one sample period. It has no steady-state error, tracking error or
+control effort.
+
+Tracking
+--------
+After a transient window (``t >= transient``), the RMS and the peak of the
+position error norm ``|p - p_ref|`` [m] and of each axis's error (psi wrapped to
+[-pi, pi]) [m or rad].
+
+Control effort
+--------------
+``E = integral of (U1 - m g)^2 + (U2 / l)^2 + (U3 / l)^2 + (U4 b / d)^2 dt`` [N^2 s],
+of the inputs the plant applied. Dividing the roll and pitch torques by the arm
+length and the yaw torque by ``d / b`` turns each into the rotor-thrust difference
+that makes it (the paper's own U2, U3 are such force differences), so every term
+is in N and the sum has one unit. The inputs are zero-order held, so the
+integral is the exact sum of ``f(U_k) (t_{k+1} - t_k)``.
+
+Chattering
+----------
+``chattering = sum_k (|dU2| + |dU3|) / l / duration`` [N/s], the total variation of
+the commanded roll and pitch torques (as thrust differences) per second: large
+for a switching (sign) control law, small for a smooth one.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, asdict, field
+from typing import Mapping
+
+import numpy as np
+
+AXES = ("x", "y", "z", "psi")
+"""Outputs the metrics are reported for, in this order."""
+AXIS_UNITS = {"x": "m", "y": "m", "z": "m", "psi": "rad", "position": "m"}
+"""Unit of each axis's errors; ``position`` is the 3-D position error norm."""
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class MetricSettings:
+    """How the metrics are computed (the ``[metrics]`` table of a scenario file).
+
+    Attributes
+    ----------
+    settling_band : float
+        Settling band as a fraction of the step size (0.02 = 2 %).
+    rise_limits : tuple
+        Fractions of the step between which the rise time is measured.
+    steady_state_window : float
+        Length [s] of the final window the steady-state error is averaged over.
+    transient : float
+        Tracking errors skip ``t < transient`` [s].
+    """
+
+    settling_band: float = 0.02
+    rise_limits: tuple[float, float] = (0.1, 0.9)
+    steady_state_window: float = 1.0
+    transient: float = 3.0
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Step-response characteristics of one output (SI; times from the step time)."""
+
+    rise_time: float
+    overshoot: float
+    settling_time: float
+    steady_state_error: float
+    peak: float
+    peak_time: float
+    y_initial: float
+    y_final: float
+
+
+def _first_crossing(t: np.ndarray, n: np.ndarray, level: float) -> float:
+    """First time the rising signal ``n`` reaches ``level``, interpolated; nan if never."""
+    above = np.nonzero(n >= level)[0]
+    if above.size == 0:
+        return NAN
+    i = int(above[0])
+    if i == 0:
+        return float(t[0])
+    n0, n1 = n[i - 1], n[i]
+    return float(t[i - 1] + (level - n0) / (n1 - n0) * (t[i] - t[i - 1]))
+
+
+def step_metrics(t, y, y_final: float, y_initial: float | None = None, t_step: float | None = None,
+                 settling_band: float = 0.02, rise_limits: tuple[float, float] = (0.1, 0.9),
+                 steady_state_window: float = 1.0) -> StepMetrics:
+    """Rise time, overshoot, settling time and steady-state error of a step response.
+
+    Parameters
+    ----------
+    t, y : array_like, shape (N,)
+        Sample times [s] (increasing) and the output.
+    y_final : float
+        Commanded final value.
+    y_initial : float, optional
+        Value before the step (default: ``y`` at the step time).
+    t_step : float, optional
+        Step time [s] (default ``t[0]``); samples before it are ignored.
+    settling_band, rise_limits, steady_state_window
+        See :class:`MetricSettings`.
+
+    Returns
+    -------
+    StepMetrics
+        Times in s from ``t_step``, overshoot in %, errors and values in the unit of ``y``.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 10.0, 10001)
+    >>> m = step_metrics(t, 1.0 - np.exp(-t), y_final=1.0)
+    >>> round(m.rise_time, 4), round(m.settling_time, 4), m.overshoot   # ln 9, ln 50, 0
+    (2.1972, 3.912, 0.0)
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1:
+        raise ValueError(f"t and y must be 1-D of the same length, got {t.shape} and {y.shape}")
+    t_step = float(t[0]) if t_step is None else float(t_step)
+    after = t >= t_step - 1e-12
+    if np.count_nonzero(after) < 2:
+        raise ValueError(f"fewer than 2 samples at or after the step time {t_step} s")
+    t, y = t[after], y[after]
+    y0 = float(y[0]) if y_initial is None else float(y_initial)
+    change = float(y_final) - y0
+    if change == 0.0 or not math.isfinite(change):
+        raise ValueError(f"no step: y_final = {y_final!r}, y_initial = {y0!r}")
+    n = (y - y0) / change
+
+    lo, hi = rise_limits
+    rise = _first_crossing(t, n, hi) - _first_crossing(t, n, lo)
+
+    k_peak = int(np.argmax(n))
+    overshoot = 100.0 * max(0.0, float(n[k_peak]) - 1.0)
+
+    e = np.abs(n - 1.0)
+    outside = np.nonzero(e > settling_band)[0]
+    if outside.size == 0:
+        settling = 0.0
+    else:
+        j = int(outside[-1])
+        if j == t.size - 1:
+            settling = NAN
+        else:
+            t_in = t[j] + (e[j] - settling_band) / (e[j] - e[j + 1]) * (t[j + 1] - t[j])
+            settling = float(t_in - t_step)
+
+    window = t >= t[-1] - steady_state_window
+    sse = abs(float(y_final) - float(np.mean(y[window])))
+    return StepMetrics(rise_time=float(rise), overshoot=overshoot, settling_time=settling,
+                       steady_state_error=sse, peak=float(y[k_peak]), peak_time=float(t[k_peak] - t_step),
+                       y_initial=y0, y_final=float(y_final))
+
+
+def step_info_control(t, y, y_final: float, y_initial: float | None = None, t_step: float | None = None,
+                      settling_band: float = 0.02, rise_limits: tuple[float, float] = (0.1, 0.9)) -> dict:
+    """``control.step_info`` on the same data as :func:`step_metrics` (for a cross-check).
+
+    Shifts the response by ``y_initial`` and the time by ``t_step`` (step_info
+    assumes both zero) and passes the commanded change as ``yfinal``. Returns
+    step_info's dict (``RiseTime``, ``SettlingTime``, ``Overshoot`` ...).
+    """
+    import control
+
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    t_step = float(t[0]) if t_step is None else float(t_step)
+    after = t >= t_step - 1e-12
+    t, y = t[after], y[after]
+    y0 = float(y[0]) if y_initial is None else float(y_initial)
+    return control.step_info(y - y0, T=t - t_step, yfinal=float(y_final) - y0,
+                             SettlingTimeThreshold=settling_band, RiseTimeLimits=tuple(rise_limits))
+
+
+def wrap_angle(a):
+    """Angles wrapped to [-pi, pi) [rad]."""
+    return (np.asarray(a, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class TrackingMetrics:
+    """Tracking errors after the transient window (m, or rad for psi)."""
+
+    rms: dict
+    peak: dict
+
+
+def tracking_metrics(columns: Mapping[str, np.ndarray], transient: float = 3.0) -> TrackingMetrics:
+    """RMS and peak error per axis and of the position error norm for ``t >= transient``.
+
+    ``columns`` maps names to arrays: ``time``, ``x``, ``y``, ``z``, ``psi`` and
+    ``x_ref`` ... ``psi_ref``. Keys of the returned dicts: ``x, y, z, psi, position``.
+    NaN when no sample lies after the transient.
+    """
+    t = np.asarray(columns["time"], dtype=float)
+    keep = t >= transient - 1e-12
+    errors = {}
+    for axis in AXES:
+        e = np.asarray(columns[axis], dtype=float)[keep] - np.asarray(columns[f"{axis}_ref"], dtype=float)[keep]
+        errors[axis] = wrap_angle(e) if axis == "psi" else e
+    errors["position"] = np.sqrt(errors["x"] ** 2 + errors["y"] ** 2 + errors["z"] ** 2)
+    if not np.any(keep):
+        return TrackingMetrics({k: NAN for k in errors}, {k: NAN for k in errors})
+    rms = {k: float(np.sqrt(np.mean(e ** 2))) for k, e in errors.items()}
+    peak = {k: float(np.max(np.abs(e))) for k, e in errors.items()}
+    return TrackingMetrics(rms, peak)
+
+
+def _force_equivalent(columns: Mapping[str, np.ndarray], names: tuple[str, str, str, str],
+                      plant: Mapping[str, float]) -> np.ndarray:
+    """Inputs as rotor-thrust differences [N]: U1 - m g, U2/l, U3/l, U4 b/d; shape (N, 4)."""
+    m, g, l, b, d = (float(plant[k]) for k in ("m", "g", "l", "b", "d"))
+    u = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    return np.column_stack([u[:, 0] - m * g, u[:, 1] / l, u[:, 2] / l, u[:, 3] * b / d])
+
+
+def control_effort(columns: Mapping[str, np.ndarray], plant: Mapping[str, float],
+                   applied: bool = True) -> float:
+    """Integral of the squared input deviation from hover, in force units [N^2 s] (see module doc).
+
+    ``plant`` holds ``m, g, l, b, d``. Uses ``U1_applied ... U4_applied`` (or the
+    commanded ``U1 ... U4`` with ``applied=False``).
+    """
+    names = tuple(f"U{i}_applied" if applied else f"U{i}" for i in range(1, 5))
+    t = np.asarray(columns["time"], dtype=float)
+    if t.size < 2:
+        return 0.0
+    f = _force_equivalent(columns, names, plant)
+    return float(np.sum(np.sum(f[:-1] ** 2, axis=1) * np.diff(t)))
+
+
+def chattering(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]) -> float:
+    """Total variation of the commanded roll and pitch torques per second, as thrust [N/s]."""
+    t = np.asarray(columns["time"], dtype=float)
+    if t.size < 2 or t[-1] <= t[0]:
+        return 0.0
+    l = float(plant["l"])
+    tv = sum(float(np.sum(np.abs(np.diff(np.asarray(columns[n], dtype=float))))) for n in ("U2", "U3"))
+    return tv / l / float(t[-1] - t[0])
+
+
+# -- one run ------------------------------------------------------------------------------------
+
+METRIC_COLUMNS = ("rise_time_s", "overshoot_pct", "settling_time_s", "steady_state_error",
+                  "rms_error", "peak_error", "control_effort_N2s", "chattering_N_per_s")
+"""Numeric columns of a metrics row, in order. Errors are in the row's ``unit`` (m or rad)."""
+
+
+@dataclass
+class MetricRow:
+    """Metrics of one run and one axis (``x, y, z, psi`` or ``position``); NaN = not applicable."""
+
+    axis: str
+    values: dict = field(default_factory=dict)
+
+    def get(self, name: str) -> float:
+        return self.values.get(name, NAN)
+
+
+def step_axes(reference: Mapping) -> tuple[str, ...]:
+    """Axes a step reference moves (nonzero amplitude), from ``Reference.describe()``."""
+    return tuple(axis for axis in AXES if float(reference.get(axis, 0.0)) != 0.0)
+
+
+def run_metrics(columns: Mapping[str, np.ndarray], *, stepping: tuple[str, ...] | None, t_step: float = 0.0,
+                plant: Mapping[str, float], settings: MetricSettings = MetricSettings()) -> list[MetricRow]:
+    """All metrics of one run, one :class:`MetricRow` per axis.
+
+    Parameters
+    ----------
+    columns : mapping
+        Signals by column name (``SimulationResult.columns()`` or the structured
+        array ``fmpy.util.read_csv`` returns).
+    stepping : tuple of str or None
+        For a step test, the axes that step (:func:`step_axes`): step metrics for
+        them, none for the others. None for a tracking run: tracking errors per
+        axis and of the position norm.
+    t_step : float
+        Step time [s] (step tests).
+    plant : mapping
+        ``m, g, l, b, d`` of the plant, for the control effort.
+    settings : MetricSettings
+    """
+    effort = control_effort(columns, plant)
+    chatter = chattering(columns, plant)
+    common = {"control_effort_N2s": effort, "chattering_N_per_s": chatter}
+    rows = []
+    if stepping is not None:
+        t = np.asarray(columns["time"], dtype=float)
+        for axis in AXES:
+            values = dict(common)
+            if axis in stepping:
+                y_final = float(np.asarray(columns[f"{axis}_ref"], dtype=float)[-1])
+                m = step_metrics(t, np.asarray(columns[axis], dtype=float), y_final, t_step=t_step,
+                                 settling_band=settings.settling_band, rise_limits=settings.rise_limits,
+                                 steady_state_window=settings.steady_state_window)
+                values.update(rise_time_s=m.rise_time, overshoot_pct=m.overshoot,
+                              settling_time_s=m.settling_time, steady_state_error=m.steady_state_error)
+            rows.append(MetricRow(axis, values))
+    else:
+        tm = tracking_metrics(columns, settings.transient)
+        for axis in AXES + ("position",):
+            rows.append(MetricRow(axis, {**common, "rms_error": tm.rms[axis], "peak_error": tm.peak[axis]}))
+    return rows
+
+
+def as_dict(settings: MetricSettings) -> dict:
+    """Settings as a plain dict (for reports)."""
+    return asdict(settings)

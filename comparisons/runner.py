@@ -1,0 +1,250 @@
+"""Running a study: every job in its own task, serially or over a process pool.
+
+A task (:func:`execute`) builds the controller, runs the closed loop with
+``pysim.simulate``, computes the run's metrics, writes its time series as CSV
+and returns a :class:`RunOutcome`: small, picklable, with the signals the
+report's overlay figures need. Whatever goes wrong inside one task (a
+controller that raises, an FMU that refuses to load) becomes that run's status
+``"error"`` with the message; the other runs are not affected.
+
+Runs are independent and deterministic: the same job gives the same numbers
+whether it runs in the main process (``jobs=1``) or in a pool worker.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import importlib
+import os
+import time
+import traceback
+from dataclasses import dataclass, field, asdict, is_dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .config import Job, Study, MODEL_FIELDS
+from .metrics import MetricRow, MetricSettings, run_metrics, step_axes, step_info_control, step_metrics, AXES
+
+STATUS_OK, STATUS_DIVERGED, STATUS_ERROR = "ok", "diverged", "error"
+
+PLOT_SIGNALS = ("time", "x", "y", "z", "psi", "x_ref", "y_ref", "z_ref", "psi_ref", "U1", "U2", "U3", "U4")
+"""Signals a run hands back for the report's figures."""
+
+
+@dataclass(frozen=True)
+class Backend:
+    """Where a task finds the engine: ``module:function`` names, resolved in the worker.
+
+    The defaults are the project's; tests may point them at stand-ins.
+    """
+
+    simulate: str = "pysim:simulate"
+    make_controller: str = "controllers:make"
+    linearize: str = "pysim:linearize"
+
+
+def _resolve(spec: str) -> Callable:
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@dataclass
+class RunOutcome:
+    """What one run leaves for the report (numbers, status, signals for plots)."""
+
+    index: int
+    variant: str
+    scenario: str
+    controller: str
+    status: str
+    diverged_at: float | None = None
+    message: str = ""
+    wall_time: float = 0.0
+    metrics: list[MetricRow] = field(default_factory=list)
+    gains: dict = field(default_factory=dict)
+    gain_matrix: list | None = None
+    csv: str | None = None
+    series: dict = field(default_factory=dict)
+    step_info_diffs: dict = field(default_factory=dict)
+    samples: int = 0
+
+    @property
+    def key(self) -> str:
+        return f"{self.variant}/{self.scenario}/{self.controller}"
+
+    @property
+    def failed(self) -> bool:
+        """True if the run has no usable metrics (diverged or error)."""
+        return self.status != STATUS_OK
+
+    def metric(self, axis: str, name: str) -> float:
+        """One metric of one axis (NaN if absent or if the run failed)."""
+        if self.failed:
+            return float("nan")
+        for row in self.metrics:
+            if row.axis == axis:
+                return row.get(name)
+        return float("nan")
+
+    def status_text(self) -> str:
+        """``ok``, ``diverged at 3.2 s`` or ``error``."""
+        if self.status == STATUS_DIVERGED:
+            return f"diverged at {self.diverged_at:.2f} s" if self.diverged_at is not None else "diverged"
+        return self.status
+
+
+@lru_cache(maxsize=16)
+def _linearization(backend: Backend, items: tuple) -> tuple[np.ndarray, np.ndarray]:
+    A, B = _resolve(backend.linearize)(dict(items))
+    return np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+
+
+def design_parameters(job: Job) -> dict:
+    """FMU parameters of the model the controller is designed for (plant, then model overrides)."""
+    return {**job.plant, **{k: v for k, v in job.model.items() if k in MODEL_FIELDS}}
+
+
+def build_controller(job: Job, backend: Backend = Backend()):
+    """The job's controller; the LQR gets the FMU's own hover linearisation."""
+    make = _resolve(backend.make_controller)
+    extra = {}
+    if job.controller == "lqr":
+        A, B = _linearization(backend, tuple(sorted(design_parameters(job).items())))
+        extra = {"A": A, "B": B}
+    return make(job.controller, dict(job.model), **job.gains, **extra)
+
+
+def _gains_of(controller) -> tuple[dict, list | None]:
+    gains = getattr(controller, "gains", None)
+    values = asdict(gains) if is_dataclass(gains) else dict(vars(gains)) if gains is not None else {}
+    K = getattr(controller, "K", None)
+    matrix = np.asarray(K, dtype=float).tolist() if K is not None else None
+    return values, matrix
+
+
+def plant_constants(job: Job) -> dict:
+    """m, g, l, b, d of the plant (FMU defaults where the job does not set them)."""
+    from .config import fmu_parameters
+    defaults = {k: float(v["start"]) for k, v in fmu_parameters().items() if k in ("m", "g", "l", "b", "d")}
+    return {k: float(job.plant.get(k, defaults[k])) for k in ("m", "g", "l", "b", "d")}
+
+
+def job_metrics(columns, job: Job, settings: MetricSettings) -> list[MetricRow]:
+    """The metrics of one job's time series (in memory or read back from its CSV)."""
+    sc = job.scenario
+    stepping = step_axes(sc.reference) if sc.is_step else None
+    return run_metrics(columns, stepping=stepping, t_step=float(sc.reference.get("t_step", 0.0)),
+                       plant=plant_constants(job), settings=settings)
+
+
+def _step_info_diffs(columns, job: Job, settings: MetricSettings) -> dict:
+    """Largest |ours - control.step_info| over the stepping axes, per metric."""
+    sc = job.scenario
+    t_step = float(sc.reference.get("t_step", 0.0))
+    t = np.asarray(columns["time"])
+    out = {"rise_time": 0.0, "settling_time": 0.0, "overshoot": 0.0}
+    for axis in step_axes(sc.reference):
+        y = np.asarray(columns[axis])
+        y_final = float(np.asarray(columns[f"{axis}_ref"])[-1])
+        ours = step_metrics(t, y, y_final, t_step=t_step, settling_band=settings.settling_band,
+                            rise_limits=settings.rise_limits)
+        theirs = step_info_control(t, y, y_final, t_step=t_step, settling_band=settings.settling_band,
+                                   rise_limits=settings.rise_limits)
+        for ours_v, theirs_v, name in ((ours.rise_time, theirs["RiseTime"], "rise_time"),
+                                       (ours.settling_time, theirs["SettlingTime"], "settling_time"),
+                                       (ours.overshoot, theirs["Overshoot"], "overshoot")):
+            if np.isfinite(ours_v) and np.isfinite(theirs_v):
+                out[name] = max(out[name], abs(float(ours_v) - float(theirs_v)))
+    return out
+
+
+def execute(job: Job, settings: MetricSettings, out_dir: str | None, backend: Backend = Backend()) -> RunOutcome:
+    """Run one job and return its outcome; never raises (failures become status ``error``)."""
+    start = time.perf_counter()
+    outcome = RunOutcome(job.index, job.variant, job.scenario.name, job.controller, STATUS_ERROR)
+    try:
+        controller = build_controller(job, backend)
+        outcome.gains, outcome.gain_matrix = _gains_of(controller)
+        scenario = job.scenario.build(job.plant)
+        result = _resolve(backend.simulate)(controller, scenario)
+        outcome.status = result.status
+        outcome.diverged_at = result.diverged_at
+        outcome.message = result.reason
+        outcome.samples = int(result.time.size)
+        columns = result.columns()
+        outcome.series = {name: np.asarray(columns[name]).copy() for name in PLOT_SIGNALS}
+        if out_dir is not None:
+            path = Path(out_dir) / "runs" / f"{job.file_stem}.csv"
+            result.metadata = {**result.metadata, "variant": job.variant, "gains": outcome.gains,
+                               "model": dict(job.model)}
+            result.to_csv(path)
+            outcome.csv = f"runs/{path.name}"
+        if result.status == STATUS_OK:
+            outcome.metrics = job_metrics(columns, job, settings)
+            if job.scenario.is_step:
+                outcome.step_info_diffs = _step_info_diffs(columns, job, settings)
+    except Exception as exc:  # one broken run must not lose the others
+        outcome.status = STATUS_ERROR
+        outcome.metrics = []
+        lines = traceback.format_exception_only(type(exc), exc)
+        outcome.message = "".join(lines).strip()
+        tb = traceback.extract_tb(exc.__traceback__)
+        if tb:
+            frame = tb[-1]
+            outcome.message += f" (at {Path(frame.filename).name}:{frame.lineno})"
+    outcome.wall_time = time.perf_counter() - start
+    return outcome
+
+
+# -- executors ------------------------------------------------------------------------------------
+
+class SerialExecutor(cf.Executor):
+    """Runs each submitted call at once, in this process (``--jobs 1``)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future: cf.Future = cf.Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # pragma: no cover - execute() does not raise
+            future.set_exception(exc)
+        return future
+
+
+def make_executor(jobs: int | None) -> cf.Executor:
+    """A process pool of ``jobs`` workers (default: the number of CPUs), or serial for 1."""
+    jobs = jobs or os.cpu_count() or 1
+    if jobs <= 1:
+        return SerialExecutor()
+    return cf.ProcessPoolExecutor(max_workers=jobs)
+
+
+def _cost(job: Job) -> float:
+    return job.scenario.duration / job.scenario.control_step
+
+
+def run_jobs(executor: cf.Executor, study: Study, out_dir: str | None, backend: Backend = Backend(),
+             progress: Callable[[RunOutcome, int, int], None] | None = None,
+             jobs: Iterable[Job] | None = None) -> list[RunOutcome]:
+    """Run the study's jobs on ``executor``; returns outcomes in job order.
+
+    Longer runs are submitted first (better packing on few cores); ``progress``
+    is called as each run finishes with (outcome, finished count, total).
+    """
+    jobs = list(study.jobs() if jobs is None else jobs)
+    futures = {}
+    for job in sorted(jobs, key=_cost, reverse=True):
+        futures[executor.submit(execute, job, study.metrics, out_dir, backend)] = job
+    outcomes: dict[int, RunOutcome] = {}
+    for done, future in enumerate(cf.as_completed(futures), start=1):
+        job = futures[future]
+        try:
+            outcome = future.result()
+        except Exception as exc:  # a worker process died (e.g. killed): keep the others
+            outcome = RunOutcome(job.index, job.variant, job.scenario.name, job.controller, STATUS_ERROR,
+                                 message=f"worker failed: {type(exc).__name__}: {exc}")
+        outcomes[job.index] = outcome
+        if progress is not None:
+            progress(outcome, done, len(jobs))
+    return [outcomes[job.index] for job in sorted(jobs, key=lambda j: j.index)]

@@ -1,0 +1,176 @@
+"""Linear quadratic regulator on the 12-state model linearised at hover (paper section 3.2).
+
+Control law (eqs. (14)-(17), corrected by notes section 4)::
+
+    K   = lqr(A, B, Q, R)                  (python-control, continuous time)
+    U   = [m g, 0, 0, 0] - K (X - X_d)
+    X_d = [0, 0, 0, 0, psi_d, psi_dot_d, z_d, z_dot_d, x_d, x_dot_d, y_d, y_dot_d]
+
+from the reference positions, velocities, heading and heading rate; desired
+roll/pitch angles and rates are zero (the paper's law). The psi entry of
+``X - X_d`` is wrapped to [-pi, pi).
+
+Deviations from the paper, and choices it leaves open:
+
+- (15) is applied to deviations from hover, U = U_hover - K (X - X_d) (the paper
+  omits U_hover); (17) uses Q, not C Q C (notes section 4).
+- A, B: the analytic hover linearisation of :mod:`controllers.linear_model`
+  (A(10,3) = +g, A(12,1) = -g, B(8,1) = +1/m, torque inputs); the engine may pass
+  the matrices it identifies from the FMU instead (constructor ``A``, ``B``).
+- Inputs U2..U4 are torques [N m], not the paper's force differences, so R (and K)
+  are not comparable with a design on the paper's inputs.
+- Q, R: diagonal, chosen by Bryson's rule (weight = 1/(largest acceptable value)^2),
+  the paper gives no numbers.
+- Optional (``feedforward=True``, off by default): X_d also holds the roll/pitch and
+  their rates that the reference acceleration and jerk need at hover
+  (theta_d = (x_ddot_d cos psi + y_ddot_d sin psi)/g, phi_d = (x_ddot_d sin psi -
+  y_ddot_d cos psi)/g), and U gets m z_ddot_d and Iz psi_ddot_d added.
+- Heading: K is designed at psi = 0, where x_ddot = +g theta and y_ddot = -g phi.
+  At another heading the same theta accelerates along the nose, not along x, so
+  with ``yaw_frame=True`` (default) the x, y position and velocity errors are
+  rotated by -psi (measured) into the heading frame before K multiplies them: the
+  linearisation at the current heading, a gain schedule in psi. Without it the
+  default step (psi -> 0.5 rad) overshoots ~20 % in x with these weights and x, y
+  respond unevenly.
+- The gyroscopic term is not compensated (it vanishes in the linearisation).
+
+Examples
+--------
+>>> import numpy as np
+>>> from controllers.lqr import LQRController
+>>> c = LQRController()
+>>> c.K.shape
+(4, 12)
+>>> c.control(0.0, np.zeros(12), np.zeros((4, 5))).round(4).tolist()   # hover
+[6.3765, 0.0, 0.0, 0.0]
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import control as ct
+
+from .base import Controller
+from .params import QuadrotorParams
+from .linear_model import hover_linearization
+from ._common import check_gains, TWO_PI
+
+
+@dataclass(frozen=True)
+class LQRGains:
+    """Weights of :class:`LQRController`.
+
+    Attributes
+    ----------
+    q : tuple of 12 floats
+        Diagonal of Q, in state order ``[phi, phi_dot, theta, theta_dot, psi, psi_dot,
+        z, z_dot, x, x_dot, y, y_dot]``, units 1/(state unit)^2. Defaults
+        (10, 0.1, 10, 0.1, 20, 0.5, 100, 5, 100, 10, 100, 10): Bryson's rule with
+        acceptable errors of about 0.32 rad and 3.2 rad/s (roll, pitch), 0.22 rad and
+        1.4 rad/s (yaw), 0.1 m and 0.45 m/s (z), 0.1 m and 0.32 m/s (x, y).
+    r : tuple of 4 floats
+        Diagonal of R: U1 [1/N^2], U2..U4 [1/(N m)^2]. Defaults (0.5, 400, 400, 2000),
+        i.e. about 1.4 N of thrust, 0.05 N m of roll/pitch and 0.022 N m of yaw torque.
+    feedforward : bool
+        Add the reference-acceleration feedforward described in the module docstring
+        (default False: the paper's law, which meets the 10 cm tracking RMS without it).
+    yaw_frame : bool
+        Use the horizontal position and velocity errors in the heading frame (rotated
+        by -psi) (default True; see the module docstring).
+    """
+
+    q: tuple = (10.0, 0.1, 10.0, 0.1, 20.0, 0.5, 100.0, 5.0, 100.0, 10.0, 100.0, 10.0)
+    r: tuple = (0.5, 400.0, 400.0, 2000.0)
+    feedforward: bool = False
+    yaw_frame: bool = True
+
+    def __post_init__(self) -> None:
+        check_gains(self, vectors={"q": (12, "nonnegative"), "r": (4, "positive")})
+        for name in ("feedforward", "yaw_frame"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"LQRGains.{name} = {getattr(self, name)!r}: must be True or False")
+
+
+class LQRController(Controller):
+    """LQR state feedback about hover.
+
+    Parameters
+    ----------
+    params : QuadrotorParams, optional
+        Plant parameters (default OS4).
+    gains : LQRGains, optional
+        Q and R weights.
+    A, B : array_like, optional
+        Linear model, shapes (12, 12) and (12, 4) (torque inputs), e.g. identified
+        from the FMU by finite differences; both or neither. Default: the analytic
+        :func:`controllers.linear_model.hover_linearization`.
+
+    Attributes
+    ----------
+    K : ndarray, shape (4, 12)
+        The state-feedback gain.
+    A, B : ndarray
+        The model K was designed on.
+    """
+
+    name = "lqr"
+    label = "LQR"
+    gains_class = LQRGains
+
+    def __init__(self, params: QuadrotorParams | None = None, gains: LQRGains | None = None,
+                 A=None, B=None) -> None:
+        super().__init__(params)
+        self.gains = gains if gains is not None else LQRGains()
+        if (A is None) != (B is None):
+            raise ValueError("LQRController: give both A and B, or neither")
+        if A is None:
+            A, B = hover_linearization(self.params)
+        A = np.array(A, dtype=float)
+        B = np.array(B, dtype=float)
+        if A.shape != (12, 12) or B.shape != (12, 4):
+            raise ValueError(f"LQRController: A must be 12x12 and B 12x4, got {A.shape} and {B.shape}")
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise ValueError("LQRController: A and B must be finite")
+        self.A, self.B = A, B
+        Q = np.diag(self.gains.q)
+        R = np.diag(self.gains.r)
+        K, _, _ = ct.lqr(A, B, Q, R)
+        self.K = np.asarray(K, dtype=float)
+        p = self.params
+        self._u0 = np.array([p.hover_thrust, 0.0, 0.0, 0.0])
+        self._xd = np.zeros(12)
+        self.reset()
+
+    def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        r = reference
+        xd = self._xd
+        xd[4] = r[3, 0]
+        xd[5] = r[3, 1]
+        xd[6] = r[2, 0]
+        xd[7] = r[2, 1]
+        xd[8] = r[0, 0]
+        xd[9] = r[0, 1]
+        xd[10] = r[1, 0]
+        xd[11] = r[1, 1]
+        u = self._u0
+        if self.gains.feedforward:
+            p = self.params
+            psi = float(state[4])
+            c, s = math.cos(psi), math.sin(psi)
+            ax, ay, jx, jy = float(r[0, 2]), float(r[1, 2]), float(r[0, 3]), float(r[1, 3])
+            xd[0] = (ax * s - ay * c) / p.g
+            xd[1] = (jx * s - jy * c) / p.g
+            xd[2] = (ax * c + ay * s) / p.g
+            xd[3] = (jx * c + jy * s) / p.g
+            u = u + np.array([p.m * r[2, 2], 0.0, 0.0, p.Iz * r[3, 2]])
+        e = state - xd
+        e[4] = (e[4] + math.pi) % TWO_PI - math.pi
+        if self.gains.yaw_frame:
+            psi = float(state[4])
+            c, s = math.cos(psi), math.sin(psi)
+            ex, ey, evx, evy = float(e[8]), float(e[10]), float(e[9]), float(e[11])
+            e[8], e[10] = c * ex + s * ey, -s * ex + c * ey
+            e[9], e[11] = c * evx + s * evy, -s * evx + c * evy
+        return u - self.K @ e

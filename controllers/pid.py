@@ -1,0 +1,202 @@
+"""Cascaded PID control, the paper's eqs. (8)-(12) with the corrections of the notes.
+
+Control law (e = desired - measured; all integrals clamped, see below)::
+
+    position (12), x and y, and altitude (8), z -- desired world accelerations:
+        a_x = x_ddot_d + kp_x (x_d - x) + kd_x (x_dot_d - x_dot) + ki_x int(x_d - x) dt
+        a_y = y_ddot_d + kp_y (y_d - y) + kd_y (y_dot_d - y_dot) + ki_y int(y_d - y) dt
+        a_z = z_ddot_d + kp_z (z_d - z) + kd_z (z_dot_d - z_dot) + ki_z int(z_d - z) dt
+    thrust (hover feedforward, tilt compensated):
+        U1 = m (g + a_z) / (cos phi cos theta)
+    desired attitude (exact inversion, notes section 4, at the measured psi):
+        theta_d = atan2(a_x cos psi + a_y sin psi, a_z + g)
+        phi_d   = asin(m (a_x sin psi - a_y cos psi) / (m sqrt(a_x^2 + a_y^2 + (a_z+g)^2)))
+    attitude and heading (9)-(11), torques:
+        U2 = kp_phi (phi_d - phi)       - kd_phi phi_dot          + ki_phi int(phi_d - phi) dt
+        U3 = kp_theta (theta_d - theta) - kd_theta theta_dot      + ki_theta int(theta_d - theta) dt
+        U4 = kp_psi (psi_d - psi)       + kd_psi (psi_dot_d - psi_dot) + ki_psi int(psi_d - psi) dt
+
+Deviations from the paper, and choices it leaves open:
+
+- (8) gives U1 directly from the PID; here the PID gives a desired vertical
+  acceleration and U1 = m (g + a_z)/(cos phi cos theta): hover-thrust feedforward
+  and tilt compensation (cos phi cos theta floored at 0.5).
+- Reference-acceleration feedforward (x_ddot_d, y_ddot_d, z_ddot_d) is added to
+  a_x, a_y, a_z; derivative terms use the reference velocity, so a step in the
+  reference gives no derivative kick.
+- Attitude derivative on measurement (phi_dot_d = theta_dot_d = 0: the desired angles
+  come from the outer loop and are not differentiated); yaw derivative on error,
+  with the reference's psi_dot_d. The yaw error is wrapped to [-pi, pi).
+- The paper does not say how its x, y PIDs become angles; here by the exact
+  inversion of the notes, angles clamped to +-max_tilt.
+- Gains of U2..U4 are torque gains [N m/rad ...]: the paper's U2, U3 are force
+  differences (torque = l U), so its numbers are not comparable.
+- Anti-windup: conditional integration (an error integrates only while
+  |e| < i_zone [m] or i_zone_att [rad]) and a clamp of each integral to +-i_limit
+  [m s] or +-i_limit_att [rad s]. Integrals advance by e dt each call (forward
+  Euler, dt the control period of ``reset``).
+- The gyroscopic term is not cancelled (PID is model free apart from m, g).
+
+Examples
+--------
+>>> import numpy as np
+>>> from controllers.pid import PIDController
+>>> c = PIDController()
+>>> c.reset(dt=1e-3)
+>>> ref = np.zeros((4, 5)); ref[2, 0] = 1.0          # 1 m above
+>>> U = c.control(0.0, np.zeros(12), ref)
+>>> U.shape, bool(U[0] > c.params.hover_thrust)
+((4,), True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Controller
+from .params import QuadrotorParams
+from ._common import check_gains, invert_acceleration, TWO_PI
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of :class:`PIDController` (defaults tuned on the OS4 model, 1 ms step).
+
+    Position and altitude loops output an acceleration: kp [1/s^2], kd [1/s], ki [1/s^3].
+    Attitude loops output a torque: kp [N m/rad], kd [N m s/rad], ki [N m/(rad s)].
+
+    Attributes
+    ----------
+    kp_x, ki_x, kd_x, kp_y, ki_y, kd_y : float
+        x and y position PIDs (defaults 4.0, 1.0, 3.2: poles -0.33, -1.44 +- 1.0j of
+        s^3 + kd s^2 + kp s + ki, the loop on an ideal double integrator).
+    kp_z, ki_z, kd_z : float
+        Altitude PID (defaults 6.0, 1.5, 4.2: poles -0.31, -1.94 +- 1.0j).
+    kp_phi, ki_phi, kd_phi, kp_theta, ki_theta, kd_theta : float
+        Roll and pitch PIDs (defaults 1.2, 0.1, 0.16: wn ~ 12.6 rad/s, damping ~ 0.84 with Ix = 7.5e-3).
+    kp_psi, ki_psi, kd_psi : float
+        Yaw PID (defaults 0.3, 0.02, 0.11: wn ~ 4.8 rad/s, damping ~ 0.88 with Iz = 1.3e-2).
+    i_limit : float
+        Clamp of the position/altitude error integrals [m s] (default 1.0).
+    i_limit_att : float
+        Clamp of the attitude error integrals [rad s] (default 0.2).
+    i_zone : float
+        Conditional integration: a position/altitude error integrates only while
+        |e| < i_zone [m] (default 0.15), so a large step does not wind the integral up.
+    i_zone_att : float
+        The same for the attitude errors [rad] (default 0.05).
+    max_tilt : float
+        Largest commanded roll/pitch [rad] (default 0.6, ~34 deg).
+    """
+
+    kp_x: float = 4.0
+    ki_x: float = 1.0
+    kd_x: float = 3.2
+    kp_y: float = 4.0
+    ki_y: float = 1.0
+    kd_y: float = 3.2
+    kp_z: float = 6.0
+    ki_z: float = 1.5
+    kd_z: float = 4.2
+    kp_phi: float = 1.2
+    ki_phi: float = 0.1
+    kd_phi: float = 0.16
+    kp_theta: float = 1.2
+    ki_theta: float = 0.1
+    kd_theta: float = 0.16
+    kp_psi: float = 0.3
+    ki_psi: float = 0.02
+    kd_psi: float = 0.11
+    i_limit: float = 1.0
+    i_limit_att: float = 0.2
+    i_zone: float = 0.15
+    i_zone_att: float = 0.05
+    max_tilt: float = 0.6
+
+    def __post_init__(self) -> None:
+        names = [n for n in self.__dataclass_fields__ if n != "max_tilt"]
+        check_gains(self, nonnegative=names)
+        if not (isinstance(self.max_tilt, (int, float)) and 0 < self.max_tilt < math.pi / 2):
+            raise ValueError(f"PIDGains.max_tilt = {self.max_tilt!r} rad: must be in (0, pi/2)")
+
+
+class PIDController(Controller):
+    """Cascaded PID position/attitude controller (paper section 3.1).
+
+    Parameters
+    ----------
+    params : QuadrotorParams, optional
+        Plant parameters (only m and g are used).
+    gains : PIDGains, optional
+        Gains (default :class:`PIDGains`()).
+
+    Notes
+    -----
+    ``control`` costs a few microseconds: plain floats, no numpy except the
+    returned array (a new array at each call).
+    """
+
+    name = "pid"
+    label = "PID"
+    gains_class = PIDGains
+
+    def __init__(self, params: QuadrotorParams | None = None, gains: PIDGains | None = None) -> None:
+        super().__init__(params)
+        self.gains = gains if gains is not None else PIDGains()
+        self.reset()
+
+    def reset(self, dt: float | None = None) -> None:
+        super().reset(dt)
+        # integrals of the errors of x, y, z, phi, theta, psi
+        self._ix = self._iy = self._iz = 0.0
+        self._iphi = self._itheta = self._ipsi = 0.0
+
+    def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        G = self.gains
+        m, g, dt = self.params.m, self.params.g, self.dt
+        phi, phid, th, thd, psi, psid, z, zd, x, xd, y, yd = state.tolist()
+        rx, ry, rz, rpsi = reference.tolist()
+        lim, lima = G.i_limit, G.i_limit_att
+
+        ex, ey, ez = rx[0] - x, ry[0] - y, rz[0] - z
+        zone, zone_a = G.i_zone, G.i_zone_att
+        ix, iy, iz = self._ix, self._iy, self._iz
+        if -zone < ex < zone:
+            ix += ex * dt
+            self._ix = ix = lim if ix > lim else (-lim if ix < -lim else ix)
+        if -zone < ey < zone:
+            iy += ey * dt
+            self._iy = iy = lim if iy > lim else (-lim if iy < -lim else iy)
+        if -zone < ez < zone:
+            iz += ez * dt
+            self._iz = iz = lim if iz > lim else (-lim if iz < -lim else iz)
+        ax = rx[2] + G.kp_x * ex + G.kd_x * (rx[1] - xd) + G.ki_x * ix
+        ay = ry[2] + G.kp_y * ey + G.kd_y * (ry[1] - yd) + G.ki_y * iy
+        az = rz[2] + G.kp_z * ez + G.kd_z * (rz[1] - zd) + G.ki_z * iz
+
+        _, phi_d, theta_d = invert_acceleration(ax, ay, az, psi, m, g, G.max_tilt)
+        tilt = math.cos(phi) * math.cos(th)
+        if tilt < 0.5:
+            tilt = 0.5
+        U1 = m * (g + az) / tilt
+        if U1 < 0.0:
+            U1 = 0.0
+
+        ephi, eth = phi_d - phi, theta_d - th
+        epsi = (rpsi[0] - psi + math.pi) % TWO_PI - math.pi
+        ip, it, iw = self._iphi, self._itheta, self._ipsi
+        if -zone_a < ephi < zone_a:
+            ip += ephi * dt
+            self._iphi = ip = lima if ip > lima else (-lima if ip < -lima else ip)
+        if -zone_a < eth < zone_a:
+            it += eth * dt
+            self._itheta = it = lima if it > lima else (-lima if it < -lima else it)
+        if -zone_a < epsi < zone_a:
+            iw += epsi * dt
+            self._ipsi = iw = lima if iw > lima else (-lima if iw < -lima else iw)
+        U2 = G.kp_phi * ephi - G.kd_phi * phid + G.ki_phi * ip
+        U3 = G.kp_theta * eth - G.kd_theta * thd + G.ki_theta * it
+        U4 = G.kp_psi * epsi + G.kd_psi * (rpsi[1] - psid) + G.ki_psi * iw
+        return np.array((U1, U2, U3, U4))

@@ -1,0 +1,218 @@
+"""Sliding-mode control (paper section 3.4, ``smc``) and its boundary-layer version
+(section 3.5, ``msmc``).
+
+Control law. For each axis q in (x, y, z, phi, theta, psi): error e_q = q - q_d,
+sliding surface S_q = lambda_q e_q + e_q_dot (30), exponential reaching law
+S_q_dot = -eps_q sw(S_q) - k_q S_q (31), where sw = sgn for ``smc`` and
+sw(S) = sat(S / width_q) for ``msmc`` (36)::
+
+    outer loop, desired world accelerations (the brackets of (33), (35)):
+        a_q = q_ddot_d - lambda_q (q_dot - q_dot_d) - eps_q sw(S_q) - k_q S_q,   q = x, y, z
+    thrust (33):
+        U1 = m (g + a_z) / (cos phi cos theta)
+    desired attitude, exact inversion (replaces the small-angle (35), notes section 4):
+        theta_d = atan2(a_x cos psi + a_y sin psi, a_z + g)
+        phi_d   = asin((a_x sin psi - a_y cos psi) / sqrt(a_x^2 + a_y^2 + (a_z+g)^2))
+    inner loop (34), torques:
+        U2 = Ix [-lambda_phi phi_dot - (Jr/Ix) theta_dot Omega_r - a1 theta_dot psi_dot
+                 - eps_phi sw(S_phi) - k_phi S_phi]
+        U3 = Iy [-lambda_theta theta_dot + (Jr/Iy) phi_dot Omega_r - a2 phi_dot psi_dot
+                 - eps_theta sw(S_theta) - k_theta S_theta]
+        U4 = Iz [-lambda_psi (psi_dot - psi_dot_d) - a3 phi_dot theta_dot + psi_ddot_d
+                 - eps_psi sw(S_psi) - k_psi S_psi]
+
+Deviations from the paper, and choices it leaves open:
+
+- (34): U2 drives roll and U3 pitch (the paper's text swaps the names); the
+  inputs are torques, so the ``/l`` factors are dropped (notes section 4). Gains are
+  per-axis accelerations and do not depend on the choice of input units.
+- (35) is replaced by the exact inversion of the desired accelerations (notes section 4);
+  the tilt is clamped to +-max_tilt. U1 is (33), tilt compensated (cos phi cos theta
+  floored at 0.5, U1 >= 0).
+- phi_d_dot = phi_d_ddot = theta_d_dot = theta_d_ddot = 0: the derivatives of the
+  desired angles, which would hold derivatives of sgn terms, are set to zero (not
+  filtered). psi_d_dot, psi_d_ddot come from the reference.
+- The gyroscopic term is cancelled with Omega_r from the controller's own previous
+  command (:meth:`QuadrotorParams.rotor_speed_sum`, ideal unsaturated rotors).
+- (36): in sat(S/width) the width is the boundary-layer width, a gain of its own
+  (not the reaching gain eps; notes section 4). sgn(0) = 0.
+- The yaw error is wrapped to [-pi, pi).
+
+Examples
+--------
+>>> import numpy as np
+>>> from controllers.smc import MSMCController
+>>> c = MSMCController()
+>>> c.reset(dt=1e-3)
+>>> c.control(0.0, np.zeros(12), np.zeros((4, 5))).round(4).tolist()   # hover
+[6.3765, 0.0, 0.0, 0.0]
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Controller
+from .params import QuadrotorParams
+from ._common import check_gains, invert_acceleration, TWO_PI
+
+_AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Gains of :class:`SMCController`, per axis q in x, y, z, phi, theta, psi.
+
+    ``lam_q`` [1/s] is the slope of the surface S = lam e + e_dot; ``k_q`` [1/s] the
+    proportional reaching gain; ``eps_q`` the switching gain, in m/s^2 (x, y, z) or
+    rad/s^2 (angles). On the surface-free part the loop is
+    e_ddot + (lam + k) e_dot + lam k e = -eps sw(S).
+
+    Defaults: x, y: lam 2, k 2, eps 0.2; z: lam 3, k 3, eps 0.3;
+    phi, theta: lam 15, k 15, eps 2; psi: lam 5, k 5, eps 0.5; max_tilt 0.6 rad.
+    """
+
+    lam_x: float = 2.0
+    k_x: float = 2.0
+    eps_x: float = 0.2
+    lam_y: float = 2.0
+    k_y: float = 2.0
+    eps_y: float = 0.2
+    lam_z: float = 3.0
+    k_z: float = 3.0
+    eps_z: float = 0.3
+    lam_phi: float = 15.0
+    k_phi: float = 15.0
+    eps_phi: float = 2.0
+    lam_theta: float = 15.0
+    k_theta: float = 15.0
+    eps_theta: float = 2.0
+    lam_psi: float = 5.0
+    k_psi: float = 5.0
+    eps_psi: float = 0.5
+    max_tilt: float = 0.6
+
+    def __post_init__(self) -> None:
+        check_gains(self, positive=[f"lam_{a}" for a in _AXES],
+                    nonnegative=[f"k_{a}" for a in _AXES] + [f"eps_{a}" for a in _AXES])
+        if not (isinstance(self.max_tilt, (int, float)) and 0 < self.max_tilt < math.pi / 2):
+            raise ValueError(f"{type(self).__name__}.max_tilt = {self.max_tilt!r} rad: must be in (0, pi/2)")
+
+
+@dataclass(frozen=True)
+class MSMCGains(SMCGains):
+    """Gains of :class:`MSMCController`: those of :class:`SMCGains` plus the boundary-layer
+    widths ``width_q`` of sat(S_q / width_q), in the units of S_q (m/s for x, y, z; rad/s
+    for the angles). Defaults: x, y 0.1, z 0.1, phi, theta 0.5, psi 0.2.
+    """
+
+    width_x: float = 0.1
+    width_y: float = 0.1
+    width_z: float = 0.1
+    width_phi: float = 0.5
+    width_theta: float = 0.5
+    width_psi: float = 0.2
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_gains(self, positive=[f"width_{a}" for a in _AXES])
+
+
+class SMCController(Controller):
+    """Sliding-mode controller with sgn switching (``smc``; it chatters by design).
+
+    Parameters
+    ----------
+    params : QuadrotorParams, optional
+    gains : SMCGains, optional
+    """
+
+    name = "smc"
+    label = "SMC"
+    gains_class = SMCGains
+
+    def __init__(self, params: QuadrotorParams | None = None, gains: SMCGains | None = None) -> None:
+        super().__init__(params)
+        self.gains = gains if gains is not None else self.gains_class()
+        self._inv_width = self._widths()
+        p = self.params
+        self._a = ((p.Iy - p.Iz) / p.Ix, (p.Iz - p.Ix) / p.Iy, (p.Ix - p.Iy) / p.Iz)
+        self.reset()
+
+    def _widths(self):
+        return None       # sgn switching
+
+    def reset(self, dt: float | None = None) -> None:
+        super().reset(dt)
+        p = self.params
+        self._omega_r = p.rotor_speed_sum(p.hover_thrust, 0.0, 0.0, 0.0)
+
+    def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        G = self.gains
+        p = self.params
+        m, g = p.m, p.g
+        phi, phid, th, thd, psi, psid, z, zd, x, xd, y, yd = state.tolist()
+        rx, ry, rz, rpsi = reference.tolist()
+        w = self._inv_width
+        if w is None:
+            def sw(s, _i):
+                return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+        else:
+            def sw(s, i):
+                s = s * w[i]
+                return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+
+        # outer loop: desired accelerations
+        edx = xd - rx[1]
+        S = G.lam_x * (x - rx[0]) + edx
+        ax = rx[2] - G.lam_x * edx - G.eps_x * sw(S, 0) - G.k_x * S
+        edy = yd - ry[1]
+        S = G.lam_y * (y - ry[0]) + edy
+        ay = ry[2] - G.lam_y * edy - G.eps_y * sw(S, 1) - G.k_y * S
+        edz = zd - rz[1]
+        S = G.lam_z * (z - rz[0]) + edz
+        az = rz[2] - G.lam_z * edz - G.eps_z * sw(S, 2) - G.k_z * S
+
+        _, phi_d, theta_d = invert_acceleration(ax, ay, az, psi, m, g, G.max_tilt)
+        tilt = math.cos(phi) * math.cos(th)
+        if tilt < 0.5:
+            tilt = 0.5
+        U1 = m * (g + az) / tilt
+        if U1 < 0.0:
+            U1 = 0.0
+
+        # inner loop (desired angle rates and accelerations taken as zero)
+        a1, a2, a3 = self._a
+        orr = self._omega_r
+        S = G.lam_phi * (phi - phi_d) + phid
+        U2 = p.Ix * (-G.lam_phi * phid - a1 * thd * psid - G.eps_phi * sw(S, 3) - G.k_phi * S) \
+            - p.Jr * thd * orr
+        S = G.lam_theta * (th - theta_d) + thd
+        U3 = p.Iy * (-G.lam_theta * thd - a2 * phid * psid - G.eps_theta * sw(S, 4) - G.k_theta * S) \
+            + p.Jr * phid * orr
+        epsi = (psi - rpsi[0] + math.pi) % TWO_PI - math.pi
+        edpsi = psid - rpsi[1]
+        S = G.lam_psi * epsi + edpsi
+        U4 = p.Iz * (rpsi[2] - G.lam_psi * edpsi - a3 * phid * thd - G.eps_psi * sw(S, 5) - G.k_psi * S)
+        self._omega_r = p.rotor_speed_sum(U1, U2, U3, U4)
+        return np.array((U1, U2, U3, U4))
+
+
+class MSMCController(SMCController):
+    """Sliding-mode controller with a boundary layer, sat(S/width) (``msmc``; no chattering).
+
+    Parameters
+    ----------
+    params : QuadrotorParams, optional
+    gains : MSMCGains, optional
+    """
+
+    name = "msmc"
+    label = "MSMC"
+    gains_class = MSMCGains
+
+    def _widths(self):
+        G = self.gains
+        return tuple(1.0 / getattr(G, f"width_{a}") for a in _AXES)

@@ -1,0 +1,272 @@
+/*
+ * Quadrotor rigid-body model: parameter checks, rotor mixer, equations of
+ * motion (notes/model.md section 2, z up) and a fixed-step RK4 integrator.
+ *
+ * Start values of every variable, parameters included, live in the variable
+ * table fmu/variables.py; the builder generates them into variables.h so that
+ * the C defaults and the modelDescription.xml start values cannot drift.
+ */
+#include "model.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+/* ---------------------------------------------------------------- checks */
+
+bool model_all_finite(const double *values, int n) {
+    for (int i = 0; i < n; i++) {
+        if (!isfinite(values[i])) {
+            return false;
+        }
+    }
+    return true;
+}
+
+typedef struct {
+    double value;
+    const char *message;
+} ParameterCheck;
+
+static const char *first_not_positive(const ParameterCheck *checks, size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        if (!(isfinite(checks[i].value) && checks[i].value > 0.0)) {
+            return checks[i].message;
+        }
+    }
+    return NULL;
+}
+
+static const char *first_not_unit_interval(const double *values, const char *const *messages,
+                                           size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        if (!(isfinite(values[i]) && values[i] >= 0.0 && values[i] <= 1.0)) {
+            return messages[i];
+        }
+    }
+    return NULL;
+}
+
+static const char *first_not_finite(const double *values, const char *const *messages, size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        if (!isfinite(values[i])) {
+            return messages[i];
+        }
+    }
+    return NULL;
+}
+
+const char *model_validate_parameters(const ModelParameters *param) {
+    static const char *const eta_messages[N_ROTORS] = {
+        "eta1 (rotor 1 effectiveness) must lie in [0, 1]",
+        "eta2 (rotor 2 effectiveness) must lie in [0, 1]",
+        "eta3 (rotor 3 effectiveness) must lie in [0, 1]",
+        "eta4 (rotor 4 effectiveness) must lie in [0, 1]",
+    };
+    static const char *const initial_state_messages[N_STATES] = {
+        "phi_0 must be finite",   "phi_dot_0 must be finite",
+        "theta_0 must be finite", "theta_dot_0 must be finite",
+        "psi_0 must be finite",   "psi_dot_0 must be finite",
+        "z_0 must be finite",     "z_dot_0 must be finite",
+        "x_0 must be finite",     "x_dot_0 must be finite",
+        "y_0 must be finite",     "y_dot_0 must be finite",
+    };
+    const ParameterCheck positive[] = {
+        {param->m, "m (mass) must be finite and > 0 kg"},
+        {param->l, "l (arm length) must be finite and > 0 m"},
+        {param->Ix, "Ix (roll inertia) must be finite and > 0 kg.m2"},
+        {param->Iy, "Iy (pitch inertia) must be finite and > 0 kg.m2"},
+        {param->Iz, "Iz (yaw inertia) must be finite and > 0 kg.m2"},
+        {param->b, "b (thrust coefficient) must be finite and > 0 N.s2"},
+        {param->d, "d (drag coefficient) must be finite and > 0 N.m.s2"},
+        {param->Omega_max, "Omega_max (rotor speed limit) must be finite and > 0 rad/s"},
+        {param->max_step, "max_step (RK4 substep bound) must be finite and > 0 s"},
+    };
+    const char *message = first_not_positive(positive, sizeof positive / sizeof positive[0]);
+
+    if (message == NULL && !(isfinite(param->Jr) && param->Jr >= 0.0)) {
+        message = "Jr (rotor inertia) must be finite and >= 0 kg.m2";
+    }
+    if (message == NULL && !isfinite(param->g)) {
+        message = "g (gravitational acceleration) must be finite";
+    }
+    if (message == NULL) {
+        message = first_not_unit_interval(param->eta, eta_messages, N_ROTORS);
+    }
+    if (message == NULL) {
+        message = first_not_finite(param->initial_state, initial_state_messages, N_STATES);
+    }
+    return message;
+}
+
+/* ----------------------------------------------------------------- mixer */
+
+/* Solve the plus-configuration allocation for W_i = Omega_i^2 [rad2/s2]. */
+static void rotor_speeds_squared_for(const ModelParameters *param, const double U[4],
+                                     double W[N_ROTORS]) {
+    const double collective = U[0] / (4.0 * param->b);
+    const double roll = U[1] / (2.0 * param->l * param->b);
+    const double pitch = U[2] / (2.0 * param->l * param->b);
+    const double yaw = U[3] / (4.0 * param->d);
+
+    W[0] = collective - pitch - yaw;
+    W[1] = collective - roll + yaw;
+    W[2] = collective + pitch - yaw;
+    W[3] = collective + roll + yaw;
+}
+
+/* Thrust and torques produced by rotors running at W_i = Omega_i^2. */
+static void inputs_produced_by(const ModelParameters *param, const double W[N_ROTORS],
+                               double U[4]) {
+    U[0] = param->b * (W[0] + W[1] + W[2] + W[3]);
+    U[1] = param->l * param->b * (W[3] - W[1]);
+    U[2] = param->l * param->b * (W[2] - W[0]);
+    U[3] = param->d * (-W[0] + W[1] - W[2] + W[3]);
+}
+
+static double clip(double value, double low, double high) {
+    return value < low ? low : (value > high ? high : value);
+}
+
+void model_apply_actuators(const ModelParameters *param, const double U_cmd[4],
+                           ActuatorOutputs *out) {
+    double W[N_ROTORS];
+    rotor_speeds_squared_for(param, U_cmd, W);
+
+    const double W_max = param->Omega_max * param->Omega_max;
+    for (int i = 0; i < N_ROTORS; i++) {
+        if (param->saturate) {
+            W[i] = clip(W[i], 0.0, W_max);
+        }
+        W[i] *= param->eta[i];
+        /* W < 0 only without saturation: an ideal, reversed rotor. */
+        out->Omega[i] = copysign(sqrt(fabs(W[i])), W[i]);
+    }
+    inputs_produced_by(param, W, out->U_applied);
+    out->Omega_r = -out->Omega[0] + out->Omega[1] - out->Omega[2] + out->Omega[3];
+}
+
+/* ---------------------------------------------------- equations of motion */
+
+void model_derivatives(const ModelParameters *param, const ModelInputs *input,
+                       const ActuatorOutputs *actuator, const double x[N_STATES],
+                       double dx[N_STATES]) {
+    const double a1 = (param->Iy - param->Iz) / param->Ix;
+    const double a2 = (param->Iz - param->Ix) / param->Iy;
+    const double a3 = (param->Ix - param->Iy) / param->Iz;
+    const double *U = actuator->U_applied;
+    const double Omega_r = actuator->Omega_r;
+
+    const double phi_dot = x[STATE_PHI_DOT];
+    const double theta_dot = x[STATE_THETA_DOT];
+    const double psi_dot = x[STATE_PSI_DOT];
+
+    const double cos_phi = cos(x[STATE_PHI]), sin_phi = sin(x[STATE_PHI]);
+    const double cos_theta = cos(x[STATE_THETA]), sin_theta = sin(x[STATE_THETA]);
+    const double cos_psi = cos(x[STATE_PSI]), sin_psi = sin(x[STATE_PSI]);
+    const double thrust_per_mass = U[0] / param->m;
+
+    dx[STATE_PHI] = phi_dot;
+    dx[STATE_PHI_DOT] = a1 * theta_dot * psi_dot + (param->Jr / param->Ix) * theta_dot * Omega_r
+                        + (U[1] + input->Md[0]) / param->Ix;
+    dx[STATE_THETA] = theta_dot;
+    dx[STATE_THETA_DOT] = a2 * phi_dot * psi_dot - (param->Jr / param->Iy) * phi_dot * Omega_r
+                          + (U[2] + input->Md[1]) / param->Iy;
+    dx[STATE_PSI] = psi_dot;
+    dx[STATE_PSI_DOT] = a3 * phi_dot * theta_dot + (U[3] + input->Md[2]) / param->Iz;
+
+    dx[STATE_Z] = x[STATE_Z_DOT];
+    dx[STATE_Z_DOT] = -param->g + cos_phi * cos_theta * thrust_per_mass + input->Fd[2] / param->m;
+    dx[STATE_X] = x[STATE_X_DOT];
+    dx[STATE_X_DOT] = (cos_phi * sin_theta * cos_psi + sin_phi * sin_psi) * thrust_per_mass
+                      + input->Fd[0] / param->m;
+    dx[STATE_Y] = x[STATE_Y_DOT];
+    dx[STATE_Y_DOT] = (cos_phi * sin_theta * sin_psi - sin_phi * cos_psi) * thrust_per_mass
+                      + input->Fd[1] / param->m;
+}
+
+/* ------------------------------------------------------- derived values */
+
+void model_reset_state(ModelData *md) {
+    memcpy(md->state, md->param.initial_state, sizeof md->state);
+    model_state_changed(md);
+}
+
+ModelStatus model_update_actuators(ModelData *md) {
+    model_apply_actuators(&md->param, md->input.U, &md->actuator);
+    md->derivative_valid = false;
+    const bool finite = model_all_finite(md->actuator.U_applied, 4)
+                        && model_all_finite(md->actuator.Omega, N_ROTORS)
+                        && isfinite(md->actuator.Omega_r);
+    return finite ? MODEL_OK : MODEL_NON_FINITE;
+}
+
+void model_state_changed(ModelData *md) {
+    md->derivative_valid = false;
+}
+
+ModelStatus model_update_derivatives(ModelData *md) {
+    if (!md->derivative_valid) {
+        model_derivatives(&md->param, &md->input, &md->actuator, md->state, md->derivative);
+        md->derivative_valid = true;
+    }
+    return model_all_finite(md->derivative, N_STATES) ? MODEL_OK : MODEL_NON_FINITE;
+}
+
+/* ------------------------------------------------------------ integrator */
+
+long model_substep_count(double h, double max_step) {
+    const double ratio = h / max_step;
+    if (!(ratio <= (double)MODEL_MAX_SUBSTEPS)) {
+        return 0;
+    }
+    const long n = (long)ceil(ratio * (1.0 - 1e-12));
+    return n < 1 ? 1 : n;
+}
+
+/* x <- x + h * k, element-wise, into out. */
+static void axpy(const double x[N_STATES], double h, const double k[N_STATES],
+                 double out[N_STATES]) {
+    for (int i = 0; i < N_STATES; i++) {
+        out[i] = x[i] + h * k[i];
+    }
+}
+
+static void rk4_substep(const ModelData *md, double h, double x[N_STATES]) {
+    double k1[N_STATES], k2[N_STATES], k3[N_STATES], k4[N_STATES], stage[N_STATES];
+    const ModelParameters *param = &md->param;
+    const ModelInputs *input = &md->input;
+    const ActuatorOutputs *actuator = &md->actuator;
+
+    model_derivatives(param, input, actuator, x, k1);
+    axpy(x, 0.5 * h, k1, stage);
+    model_derivatives(param, input, actuator, stage, k2);
+    axpy(x, 0.5 * h, k2, stage);
+    model_derivatives(param, input, actuator, stage, k3);
+    axpy(x, h, k3, stage);
+    model_derivatives(param, input, actuator, stage, k4);
+
+    for (int i = 0; i < N_STATES; i++) {
+        x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
+
+ModelStatus model_step(ModelData *md, double h) {
+    const long n_substeps = model_substep_count(h, md->param.max_step);
+    if (n_substeps == 0) {
+        return MODEL_TOO_MANY_SUBSTEPS;
+    }
+    const double substep = h / (double)n_substeps;
+    double x[N_STATES];
+    memcpy(x, md->state, sizeof x);
+
+    for (long i = 0; i < n_substeps; i++) {
+        rk4_substep(md, substep, x);
+        if (!model_all_finite(x, N_STATES)) {
+            return MODEL_NON_FINITE;
+        }
+    }
+    memcpy(md->state, x, sizeof x);
+    model_state_changed(md);
+    return MODEL_OK;
+}

@@ -1,0 +1,132 @@
+/*
+ * Quadrotor rigid-body model: data, parameters, mixer and integrator.
+ *
+ * This file knows nothing about FMI. The FMI 2.0 glue (fmi2.c) owns one
+ * ModelData per instance and calls the functions declared here. Nothing in
+ * the model keeps global or static mutable state, so any number of
+ * instances can live side by side in one process.
+ *
+ * Frames and units: world frame x east, y north, z up; ZYX Euler angles in
+ * the small-angle rigid-body form; SI units throughout (N, N.m, rad, m, s).
+ */
+#ifndef QUADROTOR_MODEL_H
+#define QUADROTOR_MODEL_H
+
+#include <stdbool.h>
+
+/* Index of each entry of the 12-element state vector (the paper's order). */
+enum {
+    STATE_PHI = 0,        /* roll angle [rad] */
+    STATE_PHI_DOT,        /* roll rate [rad/s] */
+    STATE_THETA,          /* pitch angle [rad] */
+    STATE_THETA_DOT,      /* pitch rate [rad/s] */
+    STATE_PSI,            /* yaw angle [rad] */
+    STATE_PSI_DOT,        /* yaw rate [rad/s] */
+    STATE_Z,              /* altitude [m] */
+    STATE_Z_DOT,          /* vertical velocity [m/s] */
+    STATE_X,              /* position east [m] */
+    STATE_X_DOT,          /* velocity east [m/s] */
+    STATE_Y,              /* position north [m] */
+    STATE_Y_DOT,          /* velocity north [m/s] */
+    N_STATES
+};
+
+#define N_ROTORS 4
+
+/* Physical and numerical parameters (fixed once initialisation is over). */
+typedef struct {
+    double m;                 /* mass [kg] */
+    double l;                 /* arm length, centre to rotor axis [m] */
+    double Ix, Iy, Iz;        /* body moments of inertia [kg.m2] */
+    double Jr;                /* rotor moment of inertia [kg.m2] */
+    double b;                 /* thrust coefficient, thrust = b*Omega^2 [N.s2] */
+    double d;                 /* drag coefficient, torque = d*Omega^2 [N.m.s2] */
+    double g;                 /* gravitational acceleration [m/s2] */
+    double Omega_max;         /* rotor speed limit when saturating [rad/s] */
+    bool saturate;            /* clip Omega_i^2 to [0, Omega_max^2] */
+    double eta[N_ROTORS];     /* rotor effectiveness in [0, 1], 0 = failed */
+    double max_step;          /* largest RK4 substep inside one doStep [s] */
+    double initial_state[N_STATES]; /* state at the end of initialisation */
+} ModelParameters;
+
+/* External inputs, held constant over a communication step. */
+typedef struct {
+    double U[4];              /* commanded U1 [N], U2..U4 [N.m] */
+    double Fd[3];             /* disturbance force, world frame [N] */
+    double Md[3];             /* disturbance torque, body frame [N.m] */
+} ModelInputs;
+
+/* What the rotors actually deliver for the current inputs and parameters. */
+typedef struct {
+    double U_applied[4];      /* U1 [N], U2..U4 [N.m] after saturation/faults */
+    double Omega[N_ROTORS];   /* signed effective rotor speeds [rad/s] */
+    double Omega_r;           /* -Omega1 + Omega2 - Omega3 + Omega4 [rad/s] */
+} ActuatorOutputs;
+
+typedef struct {
+    ModelParameters param;
+    ModelInputs input;
+    double time;                      /* [s] */
+    double state[N_STATES];
+    ActuatorOutputs actuator;         /* function of input and param only */
+    double derivative[N_STATES];      /* d(state)/dt, valid if derivative_valid */
+    bool derivative_valid;            /* cleared by every change of the above */
+} ModelData;
+
+typedef enum {
+    MODEL_OK = 0,
+    MODEL_NON_FINITE,         /* a state, derivative or actuator value is not finite */
+    MODEL_TOO_MANY_SUBSTEPS   /* step / max_step is beyond any sane count */
+} ModelStatus;
+
+/* Error message for the first parameter out of its domain, NULL if all valid. */
+const char *model_validate_parameters(const ModelParameters *param);
+
+/* Put the state back to param.initial_state (time is left alone). */
+void model_reset_state(ModelData *md);
+
+/*
+ * Recompute md->actuator after md->input or md->param changed (the mixer runs
+ * here, once, not in every integrator stage). MODEL_NON_FINITE if the
+ * commanded inputs need rotor speeds beyond the doubles.
+ */
+ModelStatus model_update_actuators(ModelData *md);
+
+/* Tell the model md->state changed behind its back (invalidates derivative). */
+void model_state_changed(ModelData *md);
+
+/* Make md->derivative current; MODEL_NON_FINITE if it is not finite. */
+ModelStatus model_update_derivatives(ModelData *md);
+
+/*
+ * Rotor mixer: solve the plus-configuration allocation for W_i = Omega_i^2,
+ * clip to [0, Omega_max^2] if saturate, scale by eta_i, and return the
+ * inputs those W produce together with the signed rotor speeds.
+ */
+void model_apply_actuators(const ModelParameters *param, const double U_cmd[4],
+                           ActuatorOutputs *out);
+
+/* Time derivative of the state x for the given actuator outputs. */
+void model_derivatives(const ModelParameters *param, const ModelInputs *input,
+                       const ActuatorOutputs *actuator, const double x[N_STATES],
+                       double dx[N_STATES]);
+
+/*
+ * Number of equal RK4 substeps for a step of h seconds, ceil(h / max_step)
+ * with a relative slack of 1e-12 so that h = 7 * max_step gives 7, not 8.
+ * Returns 0 if the count would exceed MODEL_MAX_SUBSTEPS.
+ */
+#define MODEL_MAX_SUBSTEPS 1000000000L
+long model_substep_count(double h, double max_step);
+
+/*
+ * Advance md->state by h > 0 seconds with classic RK4 in equal substeps no
+ * longer than param.max_step, inputs held constant. md->time is the caller's
+ * business. On failure md->state is left as it was before the call.
+ */
+ModelStatus model_step(ModelData *md, double h);
+
+/* true if all n values are finite. */
+bool model_all_finite(const double *values, int n);
+
+#endif /* QUADROTOR_MODEL_H */

@@ -1,0 +1,128 @@
+"""Metrics on signals with known answers, and against python-control's step_info."""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from comparisons import metrics as M
+
+DT = 1e-3
+
+
+def first_order(t, tau=0.5):
+    return 1.0 - np.exp(-t / tau)
+
+
+def second_order(t, zeta=0.4, wn=3.0):
+    wd = wn * math.sqrt(1.0 - zeta**2)
+    return 1.0 - np.exp(-zeta * wn * t) / math.sqrt(1.0 - zeta**2) * np.sin(wd * t + math.acos(zeta))
+
+
+def second_order_exact(zeta=0.4, wn=3.0, band=0.02):
+    """Rise and settling time of the underdamped response by root finding on the analytic signal."""
+    f = lambda t: float(second_order(np.array([t]), zeta, wn)[0])
+    t_peak = math.pi / (wn * math.sqrt(1.0 - zeta**2))
+    rise = brentq(lambda t: f(t) - 0.9, 0.0, t_peak, xtol=1e-14) - brentq(lambda t: f(t) - 0.1, 0.0, t_peak, xtol=1e-14)
+    # Last exit of the 2 % band: scan a very fine grid from the end, refine with brentq.
+    tf = np.arange(0.0, 20.0, 1e-5)
+    outside = np.nonzero(np.abs(second_order(tf, zeta, wn) - 1.0) > band)[0]
+    j = outside[-1]
+    g = lambda t: abs(f(t) - 1.0) - band
+    settling = brentq(g, tf[j], tf[j + 1], xtol=1e-14)
+    return rise, settling
+
+
+def test_first_order_known_answers():
+    tau = 0.5
+    t = np.arange(0.0, 10.0 + DT / 2, DT)
+    m = M.step_metrics(t, first_order(t, tau), y_final=1.0)
+    assert m.rise_time == pytest.approx(tau * math.log(9.0), abs=1e-6)
+    assert m.settling_time == pytest.approx(tau * math.log(50.0), abs=1e-6)
+    assert m.overshoot == 0.0
+    assert m.steady_state_error == pytest.approx(0.0, abs=1e-8)
+
+
+@pytest.mark.parametrize("zeta,wn", [(0.2, 2.0), (0.4, 3.0), (0.7, 5.0)])
+def test_second_order_known_answers(zeta, wn):
+    t = np.arange(0.0, 20.0 + DT / 2, DT)
+    m = M.step_metrics(t, second_order(t, zeta, wn), y_final=1.0)
+    rise, settling = second_order_exact(zeta, wn)
+    assert m.overshoot == pytest.approx(100.0 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), rel=1e-5)
+    assert m.rise_time == pytest.approx(rise, abs=1e-5)
+    assert m.settling_time == pytest.approx(settling, abs=1e-5)
+    assert m.peak_time == pytest.approx(math.pi / (wn * math.sqrt(1 - zeta**2)), abs=DT)
+
+
+def test_negative_step_offset_and_delay_are_the_same_shape():
+    """A step from 2 down to -1 at t = 1.5 s: same times and overshoot as the unit step."""
+    zeta, wn, t0 = 0.4, 3.0, 1.5
+    t = np.arange(0.0, 20.0 + DT / 2, DT)
+    shape = second_order(np.clip(t - t0, 0.0, None), zeta, wn)
+    y = 2.0 - 3.0 * shape
+    m = M.step_metrics(t, y, y_final=-1.0, t_step=t0)
+    ref = M.step_metrics(t, second_order(t, zeta, wn), y_final=1.0)
+    assert m.y_initial == pytest.approx(2.0, abs=1e-12)
+    assert m.overshoot == pytest.approx(ref.overshoot, rel=1e-9)
+    assert m.rise_time == pytest.approx(ref.rise_time, abs=1e-9)
+    assert m.settling_time == pytest.approx(ref.settling_time, abs=1e-9)
+    assert m.peak < -1.0                       # the peak of a negative step lies below y_final
+
+
+def test_not_settled_and_never_rising():
+    t = np.arange(0.0, 1.0 + DT / 2, DT)
+    m = M.step_metrics(t, first_order(t, tau=2.0), y_final=1.0)   # reaches 39 % only
+    assert math.isnan(m.rise_time) and math.isnan(m.settling_time)
+    with pytest.raises(ValueError, match="no step"):
+        M.step_metrics(t, t * 0, y_final=0.0)
+
+
+def test_steady_state_error_uses_the_commanded_value():
+    t = np.arange(0.0, 10.0 + DT / 2, DT)
+    y = 0.95 * first_order(t, 0.3)       # settles 5 % short
+    m = M.step_metrics(t, y, y_final=1.0, steady_state_window=1.0)
+    assert m.steady_state_error == pytest.approx(0.05, abs=1e-6)
+    assert math.isnan(m.settling_time)   # never inside the 2 % band of the command
+
+
+@pytest.mark.parametrize("signal", ["first", "second", "negative"])
+def test_agrees_with_control_step_info(signal):
+    t = np.arange(0.0, 12.0 + DT / 2, DT)
+    if signal == "first":
+        y, yf, y0 = first_order(t, 0.7), 1.0, None
+    elif signal == "second":
+        y, yf, y0 = second_order(t, 0.3, 4.0), 1.0, None
+    else:
+        y, yf, y0 = 0.5 - 2.0 * second_order(t, 0.5, 2.0), -1.5, 0.5
+    ours = M.step_metrics(t, y, yf, y_initial=y0)
+    theirs = M.step_info_control(t, y, yf, y_initial=y0)
+    # step_info works on samples: its times are within one sample period of ours.
+    assert ours.rise_time == pytest.approx(theirs["RiseTime"], abs=DT)
+    assert 0.0 <= theirs["SettlingTime"] - ours.settling_time <= DT + 1e-12
+    assert ours.overshoot == pytest.approx(theirs["Overshoot"], abs=1e-9)
+
+
+def test_tracking_metrics_and_psi_wrap():
+    t = np.arange(0.0, 10.0 + DT / 2, DT)
+    cols = {"time": t, "x": np.sin(t) + 0.3, "x_ref": np.sin(t), "y": np.zeros_like(t), "y_ref": np.zeros_like(t),
+            "z": 0.4 * np.ones_like(t), "z_ref": np.zeros_like(t),
+            "psi": np.full_like(t, math.pi - 0.01), "psi_ref": np.full_like(t, -math.pi + 0.01)}
+    cols["x"][t < 3.0] = 100.0   # the transient is ignored
+    tm = M.tracking_metrics(cols, transient=3.0)
+    assert tm.rms["x"] == pytest.approx(0.3) and tm.peak["x"] == pytest.approx(0.3)
+    assert tm.rms["position"] == pytest.approx(0.5)
+    assert tm.peak["psi"] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_control_effort_and_chattering():
+    plant = {"m": 0.65, "g": 9.81, "l": 0.23, "b": 3.13e-5, "d": 7.5e-7}
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    n = t.size
+    hover = plant["m"] * plant["g"]
+    cols = {"time": t, "U1_applied": np.full(n, hover + 1.0), "U2_applied": np.full(n, 0.23),
+            "U3_applied": np.zeros(n), "U4_applied": np.zeros(n),
+            "U2": np.where(np.arange(n) % 2 == 0, 0.23, -0.23), "U3": np.zeros(n)}
+    # (1 N)^2 + (0.23 N m / 0.23 m)^2 = 2 N^2, over 2 s.
+    assert M.control_effort(cols, plant) == pytest.approx(4.0, rel=1e-12)
+    # U2 flips by 0.46 N m every sample: 2 N per sample, 2000 samples / 2 s.
+    assert M.chattering(cols, plant) == pytest.approx(2.0 * (n - 1) / 2.0, rel=1e-12)

@@ -1,0 +1,186 @@
+"""pysim: scenarios, the closed loop, results, divergence, linearisation."""
+import math
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv
+
+import pysim
+from pysim import Scenario, Step, Helix, simulate
+from pysim.result import SimulationResult, STATE_NAMES
+
+M, G, IX = 0.65, 9.81, 7.5e-3
+HOVER = np.array([M * G, 0.0, 0.0, 0.0])
+
+
+class Constant:
+    """Open loop: the same U at every step."""
+    name = "constant"
+
+    def __init__(self, u):
+        self.u = np.asarray(u, dtype=float)
+
+    def reset(self, dt=None):
+        pass
+
+    def control(self, t, state, reference):
+        return self.u
+
+
+class Schedule(Constant):
+    """U from a function of time."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def control(self, t, state, reference):
+        return self.fn(t)
+
+
+class Raises(Constant):
+    def __init__(self, exc, at):
+        super().__init__(HOVER)
+        self.exc, self.at = exc, at
+
+    def control(self, t, state, reference):
+        if t >= self.at:
+            raise self.exc
+        return self.u
+
+
+def test_scenario_rejects_impossible_values():
+    with pytest.raises(ValueError, match="duration = -1"):
+        Scenario("bad", Step(), duration=-1.0)
+    with pytest.raises(ValueError, match="does not divide"):
+        Scenario("bad", Step(), duration=1.0, control_step=0.3)
+    with pytest.raises(ValueError, match="control_step = 0"):
+        Scenario("bad", Step(), duration=1.0, control_step=0.0)
+    with pytest.raises(ValueError, match="unknown initial state name.*'height'"):
+        Scenario("bad", Step(), duration=1.0, initial_state={"height": 1.0})
+    with pytest.raises(ValueError, match="unknown reference kind 'circle'"):
+        pysim.make_reference("circle")
+    with pytest.raises(ValueError, match="Helix.radius = -1"):
+        Helix(radius=-1.0)
+
+
+def test_unknown_fmu_parameter_is_named(fmu_path):
+    scenario = Scenario("bad", Step(), duration=0.01, parameters={"mass": 1.0})
+    with pytest.raises(ValueError, match="unknown FMU parameter 'mass'"):
+        simulate(Constant(HOVER), scenario, fmu_path=fmu_path)
+    scenario = Scenario("bad", Step(), duration=0.01, parameters={"saturate": 1.0})
+    with pytest.raises(ValueError, match="saturate = 1.0: must be true or false"):
+        simulate(Constant(HOVER), scenario, fmu_path=fmu_path)
+
+
+def test_hover_result_shapes_units_and_rest(fmu_path):
+    scenario = Scenario("hover", Step(0, 0, 0, 0), duration=1.0, control_step=0.01,
+                        initial_state={"x": 0.5, "z": 2.0})
+    r = simulate(Constant(HOVER), scenario, fmu_path=fmu_path)
+    assert r.status == "ok" and r.reason == ""
+    assert r.time.shape == (101,) and r.states.shape == (101, 12) and r.reference.shape == (101, 4, 5)
+    assert r.u_commanded.shape == r.u_applied.shape == r.rotor_speeds.shape == (101, 4)
+    np.testing.assert_allclose(r.signal("x"), 0.5, atol=1e-12)
+    np.testing.assert_allclose(r.signal("z"), 2.0, atol=1e-12)
+    omega_hover = math.sqrt(M * G / (4 * 3.13e-5))
+    np.testing.assert_allclose(r.rotor_speeds, omega_hover, rtol=1e-12)
+    assert r.units["x"] == "m" and r.units["phi"] == "rad" and r.units["U2"] == "N.m"
+    with pytest.raises(KeyError, match="no signal 'height'"):
+        r.signal("height")
+
+
+def test_zero_order_hold_is_aligned(fmu_path):
+    """A roll torque pulse of 0.2 s gives phi_dot = U2 * 0.2 / Ix exactly when U is held per step."""
+    torque = 1e-3
+    pulse = Schedule(lambda t: np.array([M * G, torque if t < 0.2 - 1e-9 else 0.0, 0.0, 0.0]))
+    r = simulate(pulse, Scenario("pulse", Step(0, 0, 0, 0), duration=0.5, control_step=0.05), fmu_path=fmu_path)
+    assert r.signal("phi_dot")[-1] == pytest.approx(torque * 0.2 / IX, rel=1e-9)
+    # The applied input of interval k is the command of sample k.
+    np.testing.assert_allclose(r.u_applied[:, 1], r.u_commanded[:, 1], atol=1e-15)
+
+
+def test_saturated_inputs_are_logged_as_applied(fmu_path):
+    big = np.array([4 * M * G, 0.0, 0.0, 0.0])   # thrust/weight 4, above the 2.5 available
+    r = simulate(Constant(big), Scenario("sat", Step(0, 0, 0, 0), duration=0.1, control_step=0.01,
+                                         parameters={"saturate": True}), fmu_path=fmu_path)
+    u1_max = 4 * 3.13e-5 * 357.0**2
+    np.testing.assert_allclose(r.u_applied[:, 0], u1_max, rtol=1e-12)
+    np.testing.assert_allclose(r.u_commanded[:, 0], 4 * M * G)
+    np.testing.assert_allclose(r.rotor_speeds, 357.0, rtol=1e-12)
+
+
+def test_runs_are_independent_after_reset(fmu_path):
+    pulse = Schedule(lambda t: np.array([M * G * 1.1, 1e-3, -1e-3, 1e-4]))
+    s_sat = Scenario("a", Step(), duration=0.5, control_step=0.01, parameters={"saturate": True, "m": 0.8})
+    s_def = Scenario("b", Step(), duration=0.5, control_step=0.01)
+    first = simulate(pulse, s_def, fmu_path=fmu_path)
+    simulate(pulse, s_sat, fmu_path=fmu_path)
+    again = simulate(pulse, s_def, fmu_path=fmu_path)
+    np.testing.assert_array_equal(first.states, again.states)
+
+
+def test_divergence_is_a_result(fmu_path):
+    scenario = Scenario("fall", Step(0, 0, 0, 0), duration=5.0, control_step=0.01)
+    flip = simulate(Constant([M * G, 0.05, 0.0, 0.0]), scenario, fmu_path=fmu_path)
+    assert flip.status == "diverged" and "phi =" in flip.reason
+    assert 0 < flip.diverged_at < 5.0 and flip.time[-1] == pytest.approx(flip.diverged_at)
+    assert np.all(np.isfinite(flip.states)) and np.all(np.isfinite(flip.u_commanded))
+
+    nan = simulate(Constant([np.nan, 0, 0, 0]), scenario, fmu_path=fmu_path)
+    assert nan.status == "diverged" and "non-finite command" in nan.reason and nan.diverged_at == 0.0
+
+    from controllers.base import ControllerError
+    stop = simulate(Raises(ControllerError("singular decoupling matrix"), at=0.5), scenario, fmu_path=fmu_path)
+    assert stop.status == "diverged" and "singular decoupling matrix" in stop.reason
+    assert stop.diverged_at == pytest.approx(0.5)
+
+    with pytest.raises(ZeroDivisionError):
+        simulate(Raises(ZeroDivisionError("bug"), at=0.1), scenario, fmu_path=fmu_path)
+    # The plant is still usable after a run that raised.
+    assert simulate(Constant(HOVER), scenario, fmu_path=fmu_path).status == "ok"
+
+
+def test_csv_and_npz_round_trip(fmu_path, tmp_path):
+    r = simulate(Constant(HOVER * 1.01), Scenario("climb", Helix(), duration=0.2, control_step=0.01),
+                 fmu_path=fmu_path)
+    table = read_csv(str(r.to_csv(tmp_path / "run.csv")))
+    for name in ("time", "z", "x_ref_d4", "U1", "U1_applied", "Omega4", "Md_z"):
+        np.testing.assert_array_equal(table[name], r.signal(name))
+    back = SimulationResult.from_npz(r.to_npz(tmp_path / "run.npz"))
+    np.testing.assert_array_equal(back.states, r.states)
+    assert back.status == r.status and back.metadata["control_step"] == 0.01
+
+
+def test_disturbance_force_moves_the_plant(fmu_path):
+    def wind(times):
+        d = np.zeros((times.size, 6))
+        d[:, 0] = 0.1   # 0.1 N east
+        return d
+    r = simulate(Constant(HOVER), Scenario("wind", Step(0, 0, 0, 0), duration=1.0, control_step=0.01,
+                                           disturbance=wind), fmu_path=fmu_path)
+    assert r.signal("x")[-1] == pytest.approx(0.5 * 0.1 / M * 1.0**2, rel=1e-9)
+    np.testing.assert_array_equal(r.signal("Fd_x"), 0.1)
+
+
+def test_linearisation_from_fmu_matches_analytic(fmu_path):
+    from controllers.linear_model import hover_matrices
+    from controllers import QuadrotorParams
+    A, B = pysim.linearize(fmu_path=fmu_path)
+    A0, B0 = hover_matrices(QuadrotorParams())
+    np.testing.assert_allclose(A, A0, atol=1e-6)
+    np.testing.assert_allclose(B, B0, atol=1e-6)
+    A1, B1 = pysim.linearize({"m": 1.3}, fmu_path=fmu_path)
+    np.testing.assert_allclose(B1, hover_matrices(QuadrotorParams(m=1.3))[1], atol=1e-6)
+
+
+def test_stale_fmu_is_rebuilt(tmp_path, monkeypatch):
+    from fmu import builder
+    monkeypatch.delenv(pysim.plant.FMU_ENV, raising=False)
+    newer = tmp_path / "touched.c"
+    built = pysim.default_fmu()
+    stamp = built.stat().st_mtime
+    newer.write_text("/* newer than the FMU */")
+    import os
+    os.utime(newer, (stamp + 10, stamp + 10))
+    monkeypatch.setattr(builder, "source_files", lambda: [newer])
+    rebuilt = pysim.default_fmu()
+    assert rebuilt.stat().st_mtime > stamp
