@@ -101,7 +101,7 @@ def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: floa
     ``time``, ``y`` (SI). ``reference``: ``time``, ``y`` of the commanded value.
     The shaded band is +-``band`` of the step around the commanded final value.
     """
-    fig = _figure(7.5, 4.2)
+    fig = _figure(7.5, 4.2, left=0.1)
     ax = fig.add_subplot()
     if reference is not None:
         t_ref, y_ref = np.asarray(reference["time"]), _display(axis, reference["y"])
@@ -119,10 +119,12 @@ def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: floa
         if y is not None and len(y):
             finite.append(y)
     if reference is not None and finite:
-        # Keep the axes on the interesting range even if a diverged run flew off.
+        # Fit the data, but keep a run that flew off (diverged) from squashing the others.
         span = abs(y1 - y0) or 1.0
-        lo = min(min(y0, y1) - 0.6 * span, max(min(float(np.min(v)) for v in finite), min(y0, y1) - 0.6 * span))
-        hi = max(max(y0, y1) + 0.6 * span, min(max(float(np.max(v)) for v in finite), max(y0, y1) + 0.6 * span))
+        lo_data = min(float(np.min(v)) for v in finite)
+        hi_data = max(float(np.max(v)) for v in finite)
+        lo = max(min(lo_data, y0, y1), min(y0, y1) - 0.6 * span) - 0.05 * span
+        hi = min(max(hi_data, y0, y1), max(y0, y1) + 0.6 * span) + 0.05 * span
         ax.set_ylim(lo, hi)
     _style(ax, "time [s]", f"{AXIS_NAMES[axis]} [{_unit(axis)}]", title)
     ax.legend(loc="lower right", fontsize=8, ncol=2)
@@ -184,7 +186,7 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
 
 def error_overlay(runs: list[dict], title: str = "", transient: float | None = None, dpi: int = 100) -> bytes:
     """Position error norm [m] of every controller on one trajectory (log scale)."""
-    fig = _figure(7.5, 4.2)
+    fig = _figure(7.5, 4.2, left=0.1)
     ax = fig.add_subplot()
     for run in runs:
         t = run.get("time")
@@ -230,9 +232,9 @@ def chattering(runs: list[dict], window: tuple[float, float], title: str = "", d
 def ranking(matrix: np.ndarray, metrics: list[str], labels: list[str], title: str = "", dpi: int = 100) -> bytes:
     """Rank of every controller (columns) on every metric (rows): 1 = best; NaN = not ranked."""
     n_rows, n_cols = matrix.shape
-    width, height = 1.1 * n_cols + 4.6, 0.3 * n_rows + 1.6
-    fig = _figure(width, height, left=3.0 / width, right=1 - 1.3 / width, bottom=0.2 / height,
-                  top=1 - 1.0 / height)
+    width, height = 1.0 * n_cols + 3.8, 0.3 * n_rows + 1.3
+    fig = _figure(width, height, left=2.5 / width, right=1 - 0.3 / width, bottom=0.15 / height,
+                  top=1 - 0.75 / height)
     ax = fig.add_subplot()
     masked = np.ma.masked_invalid(matrix)
     cmap = matplotlib.colormaps["RdYlGn_r"].copy()
@@ -247,7 +249,7 @@ def ranking(matrix: np.ndarray, metrics: list[str], labels: list[str], title: st
     ax.xaxis.tick_top()
     fig.colorbar(im, ax=ax, label="rank (1 = best)", shrink=0.8, pad=0.02)
     if title:
-        ax.set_title(title, fontsize=10)
+        fig.suptitle(title, fontsize=11, y=1 - 0.12 / height)
     return _png(fig, dpi)
 
 

@@ -95,7 +95,7 @@ def make(name: str, params: QuadrotorParams | Mapping | None = None, *, gains=No
     --------
     >>> make("smc").label
     'SMC'
-    >>> make("pid", kq=1.0)
+    >>> make("pid", kq=1.0)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     ValueError: unknown gain(s) ['kq'] for PIDGains; allowed: [...]

@@ -68,7 +68,7 @@ Examples
 >>> from controllers.fbl import FBLPPController
 >>> c = FBLPPController()
 >>> c.reset(dt=1e-3)
->>> c.control(0.0, np.zeros(12), np.zeros((4, 5))).round(4).tolist()   # hover
+>>> (c.control(0.0, np.zeros(12), np.zeros((4, 5))) + 0.0).round(4).tolist()   # hover
 [6.3765, 0.0, 0.0, 0.0]
 """
 from __future__ import annotations

@@ -30,8 +30,8 @@ Deviations from the paper, and choices it leaves open:
   with ``yaw_frame=True`` (default) the x, y position and velocity errors are
   rotated by -psi (measured) into the heading frame before K multiplies them: the
   linearisation at the current heading, a gain schedule in psi. Without it the
-  default step (psi -> 0.5 rad) overshoots ~20 % in x with these weights and x, y
-  respond unevenly.
+  default step (psi -> 0.5 rad) overshoots 12 % in x (7 % in y) and settles in
+  5.2-5.5 s instead of 1.2-1.3 s with these weights.
 - The gyroscopic term is not compensated (it vanishes in the linearisation).
 
 Examples

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import os
 import platform
+import shlex
 import shutil
 import struct
 import subprocess
@@ -367,8 +368,8 @@ def compile_binary(source_dir: Path, output: Path,
     Returns the compiler's diagnostics (empty when clean); raises
     RuntimeError if compilation fails.
     """
-    compiler = os.environ.get("CC", "cc")
-    command = [compiler, *COMPILER_FLAGS, *extra_flags, f"-I{source_dir}",
+    compiler = shlex.split(os.environ.get("CC", "cc"))  # e.g. CC="gcc -fsanitize=address"
+    command = [*compiler, *COMPILER_FLAGS, *extra_flags, f"-I{source_dir}",
                f"-I{fmi_include_dir()}", *(str(source_dir / name) for name in C_SOURCES),
                "-o", str(output), "-lm"]
     result = subprocess.run(command, capture_output=True, text=True)
@@ -435,6 +436,7 @@ def markdown_table(variables: Sequence[Variable] = VARIABLES) -> str:
         unit = v.unit or ""
         if v.display_unit:
             unit += f" (display {v.display_unit})"
+        description = v.description.replace("|", "\\|")
         rows.append(f"| {v.value_reference} | `{v.name}` | {v.causality} | {unit} | {start} | "
-                    f"{v.description} |")
+                    f"{description} |")
     return "\n".join(rows) + "\n"

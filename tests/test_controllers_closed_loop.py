@@ -138,3 +138,13 @@ def test_fbl_free_fall_reference_diverges_with_the_singularity_message(name, fmu
     assert "thrust U1 -> 0" in r.reason and "singular" in r.reason
     assert 0.0 < r.diverged_at < 3.0
     assert np.all(np.isfinite(r.u_commanded))
+
+
+def test_lqr_feedforward_option_improves_tracking(fmu):
+    """LQR's optional reference feedforward (off by default: the paper's law) cuts the tracking error."""
+    scenario = pysim.Scenario("figure_eight", pysim.FigureEight(), duration=TRACK_DURATION,
+                              parameters={"saturate": True})
+    plain = _run("lqr", "figure_eight", fmu)
+    fed = pysim.simulate(controllers.make("lqr", feedforward=True), scenario, fmu_path=fmu)
+    assert fed.status == "ok", fed.reason
+    assert position_rms(fed) < 0.2 * position_rms(plain)

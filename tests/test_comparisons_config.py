@@ -1,0 +1,168 @@
+"""Scenario files: the paper's loads; bad ones fail naming the key, the value and what is allowed."""
+import csv
+import math
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from comparisons import config, paper
+from comparisons.cli import main
+
+GOOD = """
+[study]
+name = "t"
+control_step = 0.002
+
+[scenarios.step]
+duration = 4.0
+reference = { kind = "step", x = 1.0, y = 0.0, z = 0.5, psi = 0.2 }
+"""
+
+
+def parse(text: str):
+    import tomllib
+    return config.parse(tomllib.loads(textwrap.dedent(text)), "bad.toml")
+
+
+def test_paper_study_loads_with_everything_it_needs():
+    study = config.load(config.PAPER_TOML)
+    assert [v.name for v in study.variants] == ["ideal", "saturated"]
+    assert study.variant("saturated").plant == {"saturate": True}
+    kinds = {s.name: s.kind for s in study.scenarios}
+    assert kinds == {"step": "step", "helix": "helix", "figure_eight": "figure_eight", "lee": "lee"}
+    jobs = study.jobs()
+    assert len(jobs) == 2 * 4 * 6
+    assert all(job.plant["m"] == 0.65 for job in jobs)
+    assert {job.plant["saturate"] for job in jobs} == {False, True}
+
+
+def test_paper_values_match_the_transcription():
+    shared = Path("/work/shared/paper/step-tables-7-10.csv")
+    if not shared.is_file():
+        pytest.skip("the shared transcription is not on this machine")
+    with shared.open() as f:
+        for row in csv.DictReader(f):
+            for name, label in paper.LABELS.items():
+                assert paper.STEP_TABLES[(row["axis"], row["metric"])][name] == float(row[label])
+
+
+def test_a_minimal_file_gets_defaults():
+    study = parse(GOOD)
+    assert study.controllers == config.CONTROLLER_NAMES
+    (sc,) = study.scenarios
+    assert sc.control_step == 0.002 and sc.duration == 4.0
+    assert len(study.jobs()) == 6
+
+
+def test_disturbances_are_data():
+    study = parse(GOOD + """
+[[scenarios.step.disturbances]]
+kind = "constant"
+force = [1.0, 0.0, 0.0]
+[[scenarios.step.disturbances]]
+kind = "gust"
+force = [0.0, 2.0, 0.0]
+torque = [0.0, 0.0, 0.01]
+start = 1.0
+end = 2.0
+""")
+    import numpy as np
+    f = config.DisturbanceSum(study.scenarios[0].disturbances)
+    d = f(np.array([0.0, 1.5, 2.5]))
+    assert d.shape == (3, 6)
+    assert d[:, 0].tolist() == [1.0, 1.0, 1.0]
+    assert d[:, 1].tolist() == [0.0, 2.0, 0.0]          # gust peak half-way through its window
+    assert d[1, 5] == pytest.approx(0.01)
+
+
+BAD = [
+    # (snippet replacing/adding to GOOD, words the message must contain)
+    ("[study]\nname = 't'\nspeed = 3\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["unknown key", "study.speed", "allowed", "control_step"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\ndurration = 2",
+     ["unknown key", "scenarios.s.durration", "duration"]),
+    ("[scenarios.s]\nduration = -1.0\nreference = { kind = 'step' }",
+     ["scenarios.s.duration", "-1.0", "> 0"]),
+    ("[scenarios.s]\nduration = 'long'\nreference = { kind = 'step' }",
+     ["scenarios.s.duration", "'long'", "number"]),
+    ("[study]\ncontrol_step = 0.003\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["study.control_step", "0.003", "does not divide", "scenarios.s.duration"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\ncontrollers = ['pid', 'pd']",
+     ["scenarios.s.controllers[1]", "'pd'", "allowed", "fbl_lqr"]),
+    ("[study]\ncontrollers = ['nn']\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["study.controllers[0]", "'nn'", "msmc"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'spiral' }",
+     ["scenarios.s.reference.kind", "'spiral'", "helix", "figure_eight"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'helix', radius = -2.0 }",
+     ["scenarios.s.reference", "radius", "-2.0"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'helix', raduis = 1.0 }",
+     ["scenarios.s.reference", "raduis", "radius"]),
+    ("[plant]\nmass = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.mass", "unknown FMU parameter", "Omega_max"]),
+    ("[variants.sat]\nplant = { saturate = 'yes' }\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["variants.sat.plant.saturate", "'yes'", "true or false"]),
+    ("[plant]\nm = -0.5\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.m", "-0.5"]),
+    ("[gains.pid]\nkp_q = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.pid.kp_q", "unknown gain", "kp_z"]),
+    ("[gains.pid]\nkp_z = -1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["pid", "kp_z", "-1.0", ">= 0"]),
+    ("[gains.lqr]\nq = [1.0, 2.0]\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.lqr.q", "12 numbers"]),
+    ("[gains.dqn]\nk = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.dqn", "unknown key", "fbl_pp"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\ninitial_state = { height = 1.0 }",
+     ["scenarios.s.initial_state.height", "unknown key", "z_dot"]),
+    ("[scenarios.s]\nduration = 2.0\nreference = { kind = 'step' }\n[[scenarios.s.disturbances]]\nkind = 'wind'",
+     ["scenarios.s.disturbances[0].kind", "'wind'", "constant", "gust"]),
+    ("[scenarios.s]\nduration = 2.0\nreference = { kind = 'step' }\n[[scenarios.s.disturbances]]\n"
+     "kind = 'gust'\nforce = [1.0, 0.0]\nend = 1.0", ["scenarios.s.disturbances[0].force", "3 numbers"]),
+    ("[scenarios.s]\nduration = 2.0\nreference = { kind = 'step' }\n[[scenarios.s.disturbances]]\n"
+     "kind = 'gust'\nstart = 1.5\nend = 1.0", ["end", "1.0", "> start"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\nbounds = { max_tilt = 0.0 }",
+     ["scenarios.s.bounds.max_tilt", "0.0", "> 0"]),
+    ("[metrics]\nsettling_band = 2.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["metrics.settling_band", "2.0", "<= 1"]),
+    ("[scenarios.'a b']\nduration = 1.0\nreference = { kind = 'step' }", ["scenarios.a b", "letters"]),
+    ("[study]\nname = 't'", ["scenarios", "no scenario"]),
+    ("[report]\nchatter_scenario = 'nope'\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["report.chatter_scenario", "'nope'", "allowed: s"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step', t_step = 2.0 }",
+     ["t_step", "2.0", "< duration"]),
+]
+
+
+@pytest.mark.parametrize("text,words", BAD, ids=[w[1][0] for w in BAD])
+def test_bad_files_name_key_value_and_allowed(text, words):
+    with pytest.raises(config.ConfigError) as info:
+        parse(text)
+    message = str(info.value)
+    assert message.startswith("bad.toml: ")
+    for word in words:
+        assert word in message, f"{word!r} not in {message!r}"
+
+
+def test_command_line_reports_bad_files_cleanly(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenarios.s]\nduration = -1.0\nreference = { kind = 'step' }\n")
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "scenarios.s.duration = -1.0" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[scenarios.s\nduration = 1\n")
+    assert main(["check", str(broken)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+    good = tmp_path / "good.toml"
+    good.write_text(GOOD)
+    assert main(["check", str(good)]) == 0
+    assert "6 runs" in capsys.readouterr().out
+
+    assert main(["run", str(good), "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
