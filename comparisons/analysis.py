@@ -144,7 +144,7 @@ def step_tables(results: Results, variant: str, scenario: ScenarioSpec) -> list[
 def tracking_table(results: Results, variant: str, scenario: ScenarioSpec) -> Table:
     """Per controller: status, RMS and peak position error, per-axis RMS, effort, chattering."""
     header = ["Controller", "status", "RMS |e| (m)", "peak |e| (m)", "RMS e_x (m)", "RMS e_y (m)",
-              "RMS e_z (m)", "RMS e_ψ (deg)", "effort (N² s)", "chattering (N/s)"]
+              "RMS e_z (m)", "RMS e_ψ (deg)", "effort (N² s)", "chattering (N/s)", "limited (% of time)"]
     rows = []
     for c in scenario.controllers:
         o = results.get(variant, scenario.name, c)
@@ -156,10 +156,11 @@ def tracking_table(results: Results, variant: str, scenario: ScenarioSpec) -> Ta
                      fmt_sig(m("position", "peak_error")), fmt_sig(m("x", "rms_error")),
                      fmt_sig(m("y", "rms_error")), fmt_sig(m("z", "rms_error")),
                      fmt_sig(math.degrees(m("psi", "rms_error"))), fmt_sig(m("x", "control_effort_N2s")),
-                     fmt_sig(m("x", "chattering_N_per_s"))])
+                     fmt_sig(m("x", "chattering_N_per_s")), fmt_sig(m("x", "limited_time_pct"), 2)])
     return Table(title=f"Tracking, {scenario.label}, {results.study.variant(variant).label}", header=header,
                  rows=rows, note=f"Errors after the first {results.study.metrics.transient:g} s (transient); "
-                                 "effort and chattering over the whole run (definitions in Setup).")
+                                 "effort, chattering and the time the rotors limited the inputs over the whole run "
+                                 "(definitions in Setup).")
 
 
 def status_table(results: Results) -> Table:
@@ -308,6 +309,7 @@ class Verdict:
     hits: int
     total: int
     evidence: str
+    instead: dict = field(default_factory=dict)   # case -> who it holds for instead (extreme claims)
 
     @property
     def text(self) -> str:
@@ -354,7 +356,7 @@ def _unit(metric: str) -> str:
 
 
 def _extreme_claim(values: dict, metric: str, ctrl: str, largest: bool) -> Verdict:
-    hits, parts = 0, []
+    hits, parts, instead = 0, [], {}
     for axis, row in values[metric].items():
         if ctrl not in row:
             continue
@@ -363,10 +365,12 @@ def _extreme_claim(values: dict, metric: str, ctrl: str, largest: bool) -> Verdi
         ok = filled[ctrl] == target
         hits += ok
         who = (max if largest else min)(filled, key=lambda c: filled[c])
+        if not ok:
+            instead[axis] = who
         parts.append(f"{axis}: {LABELS[ctrl]} {fmt(row[ctrl])}{_unit(metric)}"
                      + ("" if ok else f", {LABELS[who]} {fmt(row[who])}{_unit(metric)}"))
     total = len(parts)
-    return Verdict(hits, total, "; ".join(parts))
+    return Verdict(hits, total, "; ".join(parts), instead)
 
 
 def _threshold_claim(values: dict, metric: str, ctrls: tuple[str, ...], lo: float, hi: float) -> Verdict:
@@ -438,8 +442,10 @@ def _fbl_pp_last(values: dict, ctrls: list[str]) -> Verdict:
     if not mean or "fbl_pp" not in mean:
         return Verdict(0, 0, "")
     worst = max(ctrls, key=lambda c: mean[c])
-    return Verdict(int(worst == "fbl_pp"), 1,
-                   f"worst mean step rank: {LABELS[worst]} {mean[worst]:.2f} (FBL+PP {mean['fbl_pp']:.2f})")
+    text = f"worst mean step rank: {LABELS[worst]} {mean[worst]:.2f}"
+    if worst != "fbl_pp":
+        text += f" (FBL+PP {mean['fbl_pp']:.2f})"
+    return Verdict(int(worst == "fbl_pp"), 1, text)
 
 
 def check_step_claims(results: Results) -> list[Claim]:
@@ -489,10 +495,15 @@ def check_tracking_claims(results: Results) -> list[Claim]:
             parts.append(f"{sc.label}: {describe(variant, sc)}")
         return Verdict(hits, total, "; ".join(parts))
 
-    def order_text(variant, sc):
-        ctrls = sorted(sc.controllers, key=lambda c: rms(variant, sc, c))
-        return ", ".join(f"{LABELS[c]} {fmt_sig(results.value(variant, sc.name, c, 'position', 'rms_error'))}"
-                         for c in ctrls) + " m"
+    def standing(variant, sc, *ctrls):
+        """E.g. 'FBL+LQR #2 (0.0027 m), MSMC #3 (0.0032 m); best SMC (0.0017 m)'."""
+        order = sorted(sc.controllers, key=lambda c: rms(variant, sc, c))
+        parts = [f"{LABELS[c]} #{order.index(c) + 1} ({fmt_sig(results.value(variant, sc.name, c, 'position', 'rms_error'))} m)"
+                 for c in ctrls]
+        best = order[0]
+        if best not in ctrls:
+            parts.append(f"best {LABELS[best]} ({fmt_sig(results.value(variant, sc.name, best, 'position', 'rms_error'))} m)")
+        return ", ".join(parts)
 
     class P:
         def __init__(self, needs, fn):
@@ -507,10 +518,12 @@ def check_tracking_claims(results: Results) -> list[Claim]:
     defs = [
         ("T1", "The FBL with LQR was the best controller among them all … the tracking was almost perfect",
          "FBL+LQR has the lowest RMS position error",
-         P(("fbl_lqr",), lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1), order_text),
+         P(("fbl_lqr",), lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1),
+         lambda v, sc: standing(v, sc, "fbl_lqr")),
         ("T2", "The performance of the LQR tracking was lower than that of the other controllers",
          "LQR has the highest RMS position error",
-         P(("lqr",), lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers)), order_text),
+         P(("lqr",), lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers)),
+         lambda v, sc: standing(v, sc, "lqr") + f" of {len(sc.controllers)}"),
         ("T3", "The FBL with pole placement was slightly better than the LQR",
          "FBL+PP has a lower RMS position error than LQR",
          P(("fbl_pp", "lqr"), lambda v, sc: rms(v, sc, "fbl_pp") < rms(v, sc, "lqr")),
@@ -529,7 +542,7 @@ def check_tracking_claims(results: Results) -> list[Claim]:
                "control approach with LQR, and the modified SMC",
          "FBL+LQR and MSMC are the two lowest RMS position errors",
          P(("fbl_lqr", "msmc"), lambda v, sc: {rank_of(v, sc, "fbl_lqr"), rank_of(v, sc, "msmc")} == {1, 2}),
-         order_text),
+         lambda v, sc: standing(v, sc, "fbl_lqr", "msmc")),
     ]
     claims = []
     for cid, quote, test, predicate, describe in defs:
@@ -573,11 +586,30 @@ def _verdict_counts(claims: list[Claim], variant: str) -> dict[str, int]:
     return counts
 
 
-def discussion(results: Results, claims: list[Claim], agreements: dict[str, list[Agreement]]) -> list[str]:
-    """Paragraphs of discussion, every statement computed from the results."""
+def _cap(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _axes_list(axes: list[str]) -> str:
+    return ", ".join("ψ" if a == "psi" else a for a in axes)
+
+
+def _instead_text(instead: dict) -> str:
+    """{'x': 'lqr', 'y': 'lqr', 'psi': 'pid'} -> 'LQR on x, y; PID on ψ'."""
+    by: dict[str, list[str]] = {}
+    for case, who in instead.items():
+        by.setdefault(who, []).append(case)
+    return "; ".join(f"{LABELS[who]} on {_axes_list(cases)}" for who, cases in by.items())
+
+
+def discussion(results: Results, claims: list[Claim],
+               agreements: dict[str, list[Agreement]]) -> tuple[list[str], list[str]]:
+    """Paragraphs of the summary and of the discussion, every statement computed from the results."""
     study = results.study
+    base = study.variants[0]
     paras = []
-    # 1. failures
+
+    # Failures.
     failed = [o for o in results.outcomes if o.failed]
     if failed:
         items = "; ".join(f"{LABELS[o.controller]} on {o.scenario} ({study.variant(o.variant).label}): "
@@ -588,94 +620,168 @@ def discussion(results: Results, claims: list[Claim], agreements: dict[str, list
     else:
         paras.append(f"All {len(results.outcomes)} runs finished without divergence.")
 
-    # 2. claims summary per variant
+    # Claims, per variant.
     for v in study.variants:
         c = _verdict_counts(claims, v.name)
         total = sum(c.values())
-        if total:
-            held = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "holds"]
-            missed = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "does not hold"]
-            paras.append(
-                f"{v.label}: of the paper's {total} checked claims, {c['holds']} hold, {c['partly']} hold partly "
-                f"and {c['does not hold']} do not hold with our numbers"
-                + (f" (holding: {', '.join(held)}" if held else " (none holds fully")
-                + (f"; not holding: {', '.join(missed)})." if missed else ").")
-            )
+        if not total:
+            continue
+        held = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "holds"]
+        missed = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "does not hold"]
+        paras.append(_cap(
+            f"{v.label}: of the paper's {total} checked claims, {c['holds']} hold, {c['partly']} hold partly "
+            f"and {c['does not hold']} do not hold with our numbers"
+            + (f" (holding: {', '.join(held)}" if held else " (none holds fully")
+            + (f"; not holding: {', '.join(missed)})." if missed else ").")))
     paper_checked = [c for c in claims if c.paper is not None]
+    weak = [c for c in paper_checked if c.paper.text != "holds"]
     if paper_checked:
-        weak = [c.id for c in paper_checked if c.paper.text != "holds"]
-        if weak:
-            paras.append("The paper's own Tables 7-10 do not fully support its claims "
-                         + ", ".join(f"{c.id} ({c.paper.text})" for c in paper_checked if c.id in weak)
-                         + "; a disagreement there is with the paper's text, not only with our runs.")
+        paras.append(("The paper's own Tables 7-10 do not fully support its claims "
+                      + ", ".join(f"{c.id} ({c.paper.text})" for c in weak)
+                      + "; there the disagreement is with the paper's text, not only with our runs.")
+                     if weak else "The paper's own Tables 7-10 support every step claim it makes.")
+    summary, paras = paras, []
 
-    # 3. ranking agreement
+    # Where the extreme claims fail, who wins instead.
+    instead = []
+    for c in claims:
+        verdict = c.ours.get(base.name)
+        if verdict is not None and verdict.instead and verdict.text != "holds":
+            instead.append(f"{c.id} ({c.test}): instead {_instead_text(verdict.instead)}")
+    if instead:
+        paras.append(_cap(f"{base.label}, where a claim about the fastest, slowest or largest fails, the "
+                          "controller it holds for: " + "; ".join(instead) + "."))
+    # Overshoot slows settling: say it when it explains a settling claim.
+    for sc in results.step_scenarios[:1]:
+        band = 100 * study.metrics.settling_band
+        slow = []
+        for c in sc.controllers:
+            o = results.get(base.name, sc.name, c)
+            if o is None or o.failed:
+                continue
+            over = [a for a in AXES if o.metric(a, "overshoot_pct") > band]
+            if over:
+                worst = max(over, key=lambda a: o.metric(a, "overshoot_pct"))
+                slow.append(f"{LABELS[c]} overshoots by up to {o.metric(worst, 'overshoot_pct'):.1f} % "
+                            f"({_axes_list(over)})")
+        if slow:
+            paras.append("Overshoot beyond the settling band postpones settling until it has decayed, so a fast "
+                         f"rise need not give a short settling time: {'; '.join(slow)} (band ±{band:g} %).")
+
+    # Agreement with the paper's orderings.
     for v in study.variants:
         items = agreements.get(v.name, [])
         if not items:
             continue
         same = sum(a.our_best == a.paper_best for a in items)
-        rhos = {}
+        rhos: dict[str, list[float]] = {}
         for a in items:
             if math.isfinite(a.rho):
                 rhos.setdefault(a.metric, []).append(a.rho)
         rho_text = ", ".join(f"{m.replace('_', ' ')} {np.mean(r):+.2f}" for m, r in rhos.items())
-        paras.append(f"{v.label}: our best controller per axis and metric is the paper's in {same} of "
-                     f"{len(items)} cases. Mean Spearman rank correlation with the paper's tables: "
-                     f"{rho_text or 'undefined'} (+1 = same order).")
+        paras.append(_cap(f"{v.label}: our best controller per axis and metric is the paper's in {same} of "
+                          f"{len(items)} cases. Mean Spearman rank correlation with the paper's tables: "
+                          f"{rho_text or 'undefined'} (+1 = the same order, 0 = unrelated)."))
+    if results.step_scenarios and study.report.compare_to_paper:
+        sc = results.step_scenarios[0]
+        ctrls = list(sc.controllers)
+        axes = list(_step_values(results, base.name, sc)["rise_time"])
+        paper_vals = {m: {a: {c: row[c] for c in ctrls} for a, row in by.items() if a in axes}
+                      for m, by in _paper_values().items()}
+        ours_mean = _mean_ranks_from(_step_values(results, base.name, sc), ctrls)
+        paper_mean = _mean_ranks_from(paper_vals, ctrls)
+        shifts = sorted(ctrls, key=lambda c: -abs(ours_mean[c] - paper_mean[c]))
+        paras.append(_cap(
+            f"{base.label}, mean rank over the step metrics, ours against the paper's tables: "
+            + ", ".join(f"{LABELS[c]} {ours_mean[c]:.2f} vs {paper_mean[c]:.2f}" for c in shifts)
+            + f" (largest shift first: {LABELS[shifts[0]]} "
+              f"{'better' if ours_mean[shifts[0]] < paper_mean[shifts[0]] else 'worse'} with us)."))
 
-    # 4. what is fastest / slowest with us
-    for sc in results.step_scenarios[:1]:
-        v = study.variants[0]
-        ranks = ranking(results, v.name)
-        mean = ranks.mean_rank()
-        order = sorted(mean, key=lambda c: mean[c])
-        paras.append(f"Over all metrics ({v.label}), the mean ranks are " +
-                     ", ".join(f"{LABELS[c]} {mean[c]:.2f}" for c in order) + ".")
+    # Overall ranking.
+    mean = ranking(results, base.name).mean_rank()
+    order = sorted(mean, key=lambda c: mean[c])
+    paras.append(_cap(f"{base.label}, over every metric (step, tracking, effort), the mean ranks are "
+                      + ", ".join(f"{LABELS[c]} {mean[c]:.2f}" for c in order) + "."))
 
-    # 5. effect of saturation
-    if len(study.variants) > 1:
-        base, others = study.variants[0], study.variants[1:]
-        for other in others:
-            changes = []
-            for sc in study.scenarios:
-                for c in sc.controllers:
-                    a, b = results.get(base.name, sc.name, c), results.get(other.name, sc.name, c)
-                    if a is None or b is None:
-                        continue
-                    if a.failed != b.failed:
-                        changes.append((math.inf, f"{LABELS[c]} on {sc.label}: {a.status_text()} → {b.status_text()}"))
-                        continue
-                    if a.failed:
-                        continue
-                    if sc.is_step:
-                        for axis in AXES:
-                            x, y = a.metric(axis, "settling_time_s"), b.metric(axis, "settling_time_s")
-                            if math.isfinite(x) and math.isfinite(y) and abs(y - x) > 0.05:
-                                changes.append((abs(y - x), f"{LABELS[c]} {axis} settling {x:.2f} → {y:.2f} s"))
-                            elif math.isfinite(x) != math.isfinite(y):
-                                changes.append((math.inf, f"{LABELS[c]} {axis} settling {fmt(x)} → {fmt(y)} s"))
-                    else:
-                        x, y = a.metric("position", "rms_error"), b.metric("position", "rms_error")
-                        if math.isfinite(x) and math.isfinite(y) and abs(y - x) > 0.1 * max(x, 1e-9):
-                            changes.append((abs(y - x) * 10, f"{LABELS[c]} {sc.label} RMS {x:.3g} → {y:.3g} m"))
-            changes.sort(key=lambda p: -p[0])
-            if changes:
-                paras.append(f"{other.label} against {base.label}: the largest changes are "
-                             + "; ".join(t for _, t in changes[:8])
-                             + (f" (and {len(changes) - 8} smaller)" if len(changes) > 8 else "") + ".")
+    # Actuator limits and the variants.
+    for other in study.variants[1:]:
+        limited = [(o.metric("x", "limited_time_pct"), o) for o in results.outcomes
+                   if o.variant == other.name and not o.failed]
+        limited = [(p, o) for p, o in limited if math.isfinite(p)]
+        hit = [(p, o) for p, o in limited if p > 0]
+        if limited:
+            if hit:
+                p, o = max(hit, key=lambda x: x[0])
+                text = (f"{_cap(other.label)}: the applied inputs differ from the commanded ones in {len(hit)} of "
+                        f"{len(limited)} runs, at most {p:.2g} % of the time ({LABELS[o.controller]} on "
+                        f"{o.scenario})")
             else:
-                paras.append(f"{other.label} changes no settling time by more than 0.05 s and no RMS tracking "
-                             f"error by more than 10 % against {base.label}: the rotors rarely reach their limits "
-                             "in these manoeuvres.")
+                text = (f"{_cap(other.label)}: no run ever asked for more than the rotors can give (the applied "
+                        "inputs equal the commanded ones throughout)")
+            changes = _variant_changes(results, base, other)
+            if changes:
+                text += (f". Largest changes against {base.label}: " + "; ".join(t for _, t in changes[:6])
+                         + (f" (and {len(changes) - 6} smaller)" if len(changes) > 6 else "") + ".")
+            else:
+                text += (f"; no settling time moves by more than 0.05 s and no RMS tracking error by more than "
+                         f"10 % against {base.label}.")
+            paras.append(text)
 
-    # 6. why we may differ
+    # Chattering.
+    ratios = []
+    for sc in study.scenarios:
+        a, b = results.get(base.name, sc.name, "smc"), results.get(base.name, sc.name, "msmc")
+        if a and b and not a.failed and not b.failed:
+            ca, cb = a.metric("x", "chattering_N_per_s"), b.metric("x", "chattering_N_per_s")
+            ea, eb = a.metric("x", "control_effort_N2s"), b.metric("x", "control_effort_N2s")
+            if cb > 0:
+                ratios.append((ca / cb, ea / eb if eb > 0 else math.nan, sc.label))
+    if ratios:
+        lo, hi = min(r[0] for r in ratios), max(r[0] for r in ratios)
+        effort = [r[1] for r in ratios if math.isfinite(r[1])]
+        paras.append(f"Chattering ({base.label}): the sign-switching SMC's torques vary {lo:.3g} to {hi:.3g} times "
+                     "as fast as the boundary-layer MSMC's"
+                     + (f", for {min(effort):.2g} to {max(effort):.2g} times the control effort" if effort else "")
+                     + " across the scenarios.")
+
+    # Why we may differ.
+    steps = sorted({f"{s.control_step * 1e3:g} ms" for s in study.scenarios})
+    step_refs = [s for s in results.step_scenarios]
+    amps = "; ".join(", ".join(f"{a} = {s.reference.get(a, 0):g}" for a in AXES) for s in step_refs[:1])
     paras.append(
-        "Why our numbers differ from the paper's: the paper gives no gains, no Q/R weights, no poles, no sliding "
-        "surface constants, no step amplitudes and no trajectory; we used the gains printed under Setup (the "
-        "controllers' defaults plus this study's overrides), the LQR built from the FMU's own hover linearisation, "
-        "torque inputs (the paper's U2, U3 are force differences), and the corrected equations of the notes. "
-        "Its 0.50 % overshoot cells look like placeholders, so overshoot rankings against the paper carry "
-        "little information. The qualitative claims above are the fairer comparison."
-    )
-    return paras
+        "Why our numbers can differ from the paper's: it gives no gains, Q/R weights, poles, sliding-surface "
+        "constants, step amplitudes or trajectories, and no solver settings. We used the gains printed under "
+        f"Setup, the LQR designed on the FMU's own hover linearisation, torque inputs (the paper's U2, U3 are force "
+        f"differences), the corrected equations of the notes, a control step of {', '.join(steps)}"
+        + (f" and steps of {amps} (m, rad) from hover" if amps else "")
+        + ". Its 0.50 % overshoot cells look like placeholders, so overshoot orderings carry little information; "
+          "the qualitative claims are the fairer comparison.")
+    return summary, paras
+
+
+def _variant_changes(results: Results, base, other) -> list[tuple[float, str]]:
+    """Differences between two variants worth a sentence, largest first."""
+    changes = []
+    for sc in results.study.scenarios:
+        for c in sc.controllers:
+            a, b = results.get(base.name, sc.name, c), results.get(other.name, sc.name, c)
+            if a is None or b is None:
+                continue
+            if a.failed != b.failed:
+                changes.append((math.inf, f"{LABELS[c]} on {sc.label}: {a.status_text()} → {b.status_text()}"))
+                continue
+            if a.failed:
+                continue
+            if sc.is_step:
+                for axis in AXES:
+                    x, y = a.metric(axis, "settling_time_s"), b.metric(axis, "settling_time_s")
+                    if math.isfinite(x) and math.isfinite(y) and abs(y - x) > 0.05:
+                        changes.append((abs(y - x), f"{LABELS[c]} {_axes_list([axis])} settling {x:.2f} → {y:.2f} s"))
+                    elif math.isfinite(x) != math.isfinite(y):
+                        changes.append((math.inf, f"{LABELS[c]} {_axes_list([axis])} settling {fmt(x)} → {fmt(y)} s"))
+            else:
+                x, y = a.metric("position", "rms_error"), b.metric("position", "rms_error")
+                if math.isfinite(x) and math.isfinite(y) and abs(y - x) > 0.1 * max(x, 1e-9):
+                    changes.append((abs(y - x) * 10, f"{LABELS[c]} {sc.label} RMS error {x:.3g} → {y:.3g} m"))
+    changes.sort(key=lambda p: -p[0])
+    return changes

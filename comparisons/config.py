@@ -187,6 +187,12 @@ def _check_gains(ck: _Checker, value: Any, key: str) -> dict:
             else:
                 ck.number(v, f"{sub}.{gain}")
         out[ctrl] = {g: (tuple(v) if isinstance(v, list) else v) for g, v in overrides.items()}
+        if known is not None and out[ctrl]:
+            import controllers
+            try:
+                controllers.make(ctrl, **out[ctrl])
+            except (ValueError, TypeError) as exc:
+                raise ck.fail(f"{sub}: {exc}") from None
     return out
 
 
@@ -394,7 +400,7 @@ def _reference(ck: _Checker, value: Any, key: str) -> dict:
         if name == "kind":
             continue
         if name not in allowed:
-            raise ck.fail(f"unknown key {key}.{name!r} for a {kind} reference; allowed: kind, {', '.join(allowed)}")
+            raise ck.fail(f"unknown key '{key}.{name}' for a {kind} reference; allowed: kind, {', '.join(allowed)}")
         if name in ("initial", "center"):
             ck.vector(v, f"{key}.{name}", 4 if name == "initial" else 2)
         else:

@@ -237,8 +237,7 @@ def ranking(matrix: np.ndarray, metrics: list[str], labels: list[str], title: st
                   top=1 - 0.75 / height)
     ax = fig.add_subplot()
     masked = np.ma.masked_invalid(matrix)
-    cmap = matplotlib.colormaps["RdYlGn_r"].copy()
-    cmap.set_bad("0.85")
+    cmap = matplotlib.colormaps["RdYlGn_r"].with_extremes(bad="0.85")
     im = ax.imshow(masked, cmap=cmap, vmin=1, vmax=max(n_cols, 2), aspect="auto")
     for i in range(n_rows):
         for j in range(n_cols):

@@ -48,6 +48,12 @@ that makes it (the paper's own U2, U3 are such force differences), so every term
 is in N and the sum has one unit. The inputs are zero-order held, so the
 integral is the exact sum of ``f(U_k) (t_{k+1} - t_k)``.
 
+Actuator limits
+---------------
+``limited_time_pct``: the share of the run's time [%] in which the applied inputs
+differ from the commanded ones (rotor saturation, or a rotor fault), i.e. how
+much of the run the controller spent beyond what the rotors could give.
+
 Chattering
 ----------
 ``chattering = sum_k (|dU2| + |dU3|) / l / duration`` [N/s], the total variation of
@@ -275,10 +281,24 @@ def chattering(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]) ->
     return tv / l / float(t[-1] - t[0])
 
 
+def limited_time_pct(columns: Mapping[str, np.ndarray], rtol: float = 1e-9) -> float:
+    """Share of the run's time [%] with any applied input differing from the commanded one."""
+    t = np.asarray(columns["time"], dtype=float)
+    if t.size < 2:
+        return 0.0
+    differs = np.zeros(t.size, dtype=bool)
+    for i in range(1, 5):
+        u = np.asarray(columns[f"U{i}"], dtype=float)
+        ua = np.asarray(columns[f"U{i}_applied"], dtype=float)
+        differs |= np.abs(u - ua) > rtol * np.maximum(1.0, np.abs(u))
+    # The input of sample k acts over [t_k, t_k+1): weight by the following interval.
+    return float(100.0 * np.sum(np.diff(t)[differs[:-1]]) / (t[-1] - t[0]))
+
+
 # -- one run ------------------------------------------------------------------------------------
 
 METRIC_COLUMNS = ("rise_time_s", "overshoot_pct", "settling_time_s", "steady_state_error",
-                  "rms_error", "peak_error", "control_effort_N2s", "chattering_N_per_s")
+                  "rms_error", "peak_error", "control_effort_N2s", "chattering_N_per_s", "limited_time_pct")
 """Numeric columns of a metrics row, in order. Errors are in the row's ``unit`` (m or rad)."""
 
 
@@ -319,7 +339,8 @@ def run_metrics(columns: Mapping[str, np.ndarray], *, stepping: tuple[str, ...] 
     """
     effort = control_effort(columns, plant)
     chatter = chattering(columns, plant)
-    common = {"control_effort_N2s": effort, "chattering_N_per_s": chatter}
+    common = {"control_effort_N2s": effort, "chattering_N_per_s": chatter,
+              "limited_time_pct": limited_time_pct(columns)}
     rows = []
     if stepping is not None:
         t = np.asarray(columns["time"], dtype=float)

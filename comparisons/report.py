@@ -35,7 +35,7 @@ from .runner import Backend, RunOutcome, make_executor, run_jobs, STATUS_OK
 
 METRICS_HEADER = ("variant", "scenario", "kind", "controller", "label", "axis", "status", "diverged_at_s",
                   "rise_time_s", "overshoot_pct", "settling_time_s", "error_unit", "steady_state_error",
-                  "rms_error", "peak_error", "control_effort_N2s", "chattering_N_per_s")
+                  "rms_error", "peak_error", "control_effort_N2s", "chattering_N_per_s", "limited_time_pct")
 """Columns of metrics.csv. ``error_unit`` (m, or rad for psi) is the unit of the three error columns."""
 RUNS_HEADER = ("variant", "scenario", "controller", "label", "status", "diverged_at_s", "wall_time_s",
                "samples", "csv", "message")
@@ -291,10 +291,11 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
         doc.add(block)
         tasks.append((block, task))
 
-    claims = an.check_step_claims(results) + an.check_tracking_claims(results)
+    compare = study.report.compare_to_paper
+    claims = an.check_step_claims(results) + an.check_tracking_claims(results) if compare else []
     agreements = {v.name: [a for sc in results.step_scenarios[:1] for a in an.agreement(results, v.name, sc)]
-                  for v in study.variants} if study.report.compare_to_paper else {}
-    paras = an.discussion(results, claims, agreements)
+                  for v in study.variants} if compare else {}
+    summary, paras = an.discussion(results, claims, agreements)
 
     n_runs = len(results.outcomes)
     n_bad = sum(o.failed for o in results.outcomes)
@@ -306,7 +307,7 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
 
     # 1. Summary
     doc.heading(2, "Summary")
-    for p in paras[:2 + len(study.variants)]:
+    for p in summary:
         doc.add(Para(p))
 
     # 2. Setup
@@ -326,12 +327,12 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
                 runs = results.runs(v.name, sc)
                 for table, axis in zip(an.step_tables(results, v.name, sc), step_axes(sc.reference)):
                     doc.add(TableBlock(table))
-                    ref = next((o for o in runs if o.series), None)
+                    ref = max((o for o in runs if o.series), key=lambda o: o.series["time"].size, default=None)
                     reference = None if ref is None else {
                         "time": ref.series["time"], "y": ref.series[f"{axis}_ref"],
                         "y_initial": float(ref.series[axis][0])}
                     fig_no = f" (the paper's Figure {FIGURE_NUMBERS[axis]})" if study.report.compare_to_paper else ""
-                    figure(f"{v.name}-{sc.name}-step-{axis}",
+                    figure(f"{v.name}-{sc.name}-{axis}",
                            f"{an.AXIS_LABELS[axis]} step response of every controller, {sc.label}, {v.label}{fig_no}"
                            + (", ψ in degrees" if axis == "psi" else "") + ".",
                            ("step_overlay", {"axis": axis, "reference": reference,
@@ -405,7 +406,7 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
                                 "title": f"Ranks, {v.label}", "dpi": dpi}))
 
     # 8. Paper
-    if study.report.compare_to_paper and claims:
+    if claims:
         doc.heading(2, "Comparison with the paper")
         for v in study.variants:
             if agreements.get(v.name):
@@ -476,7 +477,7 @@ def _setup(doc: Document, results: an.Results) -> None:
             continue
         for text, where in seen.items():
             scope = "" if len(seen) == 1 else f" (runs {', '.join(where)})"
-            block = f"{LABELS[c]}{scope}\n{text}"
+            block = f"{LABELS[c]}{scope}\n{_columns(text.splitlines())}"
             if text in matrices:
                 K = np.asarray(matrices[text])
                 block += "\nK =\n" + np.array2string(K, precision=4, suppress_small=True, max_line_width=160)
@@ -507,6 +508,14 @@ def _setup(doc: Document, results: an.Results) -> None:
     ]))
     if check:
         doc.add(Para(check.strip()))
+
+
+def _columns(items: list[str], width: int = 110) -> str:
+    """``name = value`` items laid out in aligned columns, as many per line as fit in ``width``."""
+    cell = max(len(i) for i in items) + 3
+    per_line = max(1, width // cell)
+    lines = ["".join(i.ljust(cell) for i in items[k:k + per_line]).rstrip() for k in range(0, len(items), per_line)]
+    return "\n".join(lines)
 
 
 def _value(v) -> str:

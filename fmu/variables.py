@@ -129,14 +129,15 @@ _DERIVATIVE_STRUCTURE: dict[str, tuple[str, Optional[str], tuple[str, ...], tupl
 }
 
 
-def _state_enum(name: str) -> str:
+def c_state_index(name: str) -> str:
+    """The model.h index constant of a state: phi_dot -> STATE_PHI_DOT."""
     return "STATE_" + name.upper()
 
 
 def _state_outputs(first_vr: int) -> list[Variable]:
     return [
         Variable(name, first_vr + i, "output", "continuous", "calculated", None, unit, display,
-                 f"{description}; starts at {name}_0", f"state[{_state_enum(name)}]",
+                 f"{description}; starts at {name}_0", f"state[{c_state_index(name)}]",
                  parameter_dependencies=(f"{name}_0",))
         for i, (name, unit, display, description) in enumerate(STATES)
     ]
@@ -146,7 +147,7 @@ def _initial_state_parameters(first_vr: int) -> list[Variable]:
     return [
         Variable(f"{name}_0", first_vr + i, "parameter", "fixed", "exact", 0.0, unit, display,
                  f"Initial value of {name}: {description[0].lower()}{description[1:]}",
-                 f"param.initial_state[{_state_enum(name)}]")
+                 f"param.initial_state[{c_state_index(name)}]")
         for i, (name, unit, display, description) in enumerate(STATES)
     ]
 
@@ -157,7 +158,7 @@ def _state_derivatives(first_vr: int) -> list[Variable]:
         unit, display, knowns, parameters = _DERIVATIVE_STRUCTURE[name]
         rows.append(Variable(
             f"der({name})", first_vr + i, "local", "continuous", "calculated", None, unit, display,
-            f"Time derivative of {name}", f"derivative[{_state_enum(name)}]",
+            f"Time derivative of {name}", f"derivative[{c_state_index(name)}]",
             depends_on=knowns, parameter_dependencies=parameters, derivative_of=name))
     return rows
 

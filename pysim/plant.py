@@ -67,7 +67,7 @@ class _LogCapture:
         self.messages: list[str] = []
 
     def __call__(self, env, instance_name, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
+        text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
         self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
         del self.messages[:-20]
 
@@ -76,15 +76,18 @@ class _LogCapture:
 
 
 def _callbacks(capture: _LogCapture) -> fmi2CallbackFunctions:
+    """FMI callbacks whose logger feeds ``capture``.
+
+    fmpy's ``addLoggerProxy`` is not used: it keeps one logger for the whole
+    process, so a second instance would take over the first one's messages (and
+    leave it calling a freed callback). The quadrotor FMU formats its messages
+    itself and passes no variadic arguments; a literal percent sign reaches the
+    logger as "%%" and is unescaped in :class:`_LogCapture`.
+    """
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(capture)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    try:  # fmpy's C proxy formats the variadic message before it reaches Python
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(ctypes.byref(callbacks))
-    except Exception:  # pragma: no cover - without the proxy messages arrive unformatted
-        pass
     return callbacks
 
 
@@ -148,7 +151,6 @@ class Plant:
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.file.unzip_dir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="quadrotor")
         self.fmu.instantiate(callbacks=self._callbacks)
-        self._running = False
         # Preallocated buffers and raw FMI functions for the per-step calls.
         self.inputs = np.zeros(len(INPUT_VARIABLES))
         self.outputs = np.zeros(len(OUTPUT_NAMES))
@@ -187,10 +189,8 @@ class Plant:
         self._n_inputs = len(INPUT_VARIABLES) if disturbances else len(INPUT_NAMES)
         self.file.check_parameters(parameters)
         fmi, c = self._fmi, self._component
-        if self._running:
-            self._check(fmi["fmi2Terminate"](c), "fmi2Terminate")
+        # fmi2Reset is allowed in every mode, the Error mode of a failed step included.
         self._check(fmi["fmi2Reset"](c), "fmi2Reset")
-        self._running = False
         self.log.messages.clear()
         for name, value in parameters.items():
             vr = (ctypes.c_uint * 1)(self.file.variables[name].valueReference)
@@ -204,7 +204,6 @@ class Plant:
         self._check(fmi["fmi2SetupExperiment"](c, 0, 0.0, start_time, 0, 0.0), "fmi2SetupExperiment")
         self._check(fmi["fmi2EnterInitializationMode"](c), "fmi2EnterInitializationMode")
         self._check(fmi["fmi2ExitInitializationMode"](c), "fmi2ExitInitializationMode")
-        self._running = True
         self._check(self.read(), "reading the initial outputs")
 
     def read(self) -> int:
@@ -228,9 +227,7 @@ class Plant:
 
     def close(self) -> None:
         """Terminate and free the instance and remove the extracted files."""
-        if self._running:
-            self._fmi["fmi2Terminate"](self._component)
-            self._running = False
+        self._fmi["fmi2Terminate"](self._component)  # refused (harmlessly) in the Error mode
         self.fmu.freeInstance()
         self.file.cleanup()
 

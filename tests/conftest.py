@@ -71,4 +71,3 @@ def open_fmu(fmu_path, fmu_unzipped):
     yield open_instance
     for fmu in opened:
         fmu.freeInstance()
-

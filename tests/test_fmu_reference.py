@@ -272,3 +272,42 @@ def test_model_exchange_agrees_with_co_simulation(fmu_path):
     error = max(np.abs(me[name] - cs[name]).max() for name in STATES)
     assert error < 1e-5
     assert np.abs(cs["psi"][-1] - cs["psi"][0]) > 0.1  # the manoeuvre does move
+
+
+def test_variable_communication_steps_match_the_reference(open_fmu):
+    """Irregular steps, most not multiples of max_step, split into equal RK4 substeps."""
+    scenario = SCENARIOS["combined_with_yaw"]
+    inputs = scenario.inputs_per_segment()[0]
+    fmu, _ = open_fmu("cs")
+    set_parameters(fmu, scenario)
+    fmu.enterInitializationMode()
+    fmu.setReal(INPUT_VRS, [inputs[name] for name in INPUTS])
+    fmu.exitInitializationMode()
+    steps = np.resize([1e-3, 1.7e-3, 0.25e-3, 3.3e-3, 1e-2, 0.6e-3], 300)
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    X = [fmu.getReal(STATE_VRS)]
+    for t, h in zip(times[:-1], steps):
+        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        X.append(fmu.getReal(STATE_VRS))
+    reference = solve_ivp(reference_rhs(scenario.params(), inputs), (0.0, times[-1]),
+                          scenario.x0(), method="DOP853", rtol=1e-12, atol=1e-12, t_eval=times)
+    assert np.abs(np.array(X) - reference.y.T).max() < 1e-6
+
+
+@pytest.mark.parametrize("n_substeps", [7, 10])
+def test_one_long_step_is_n_substeps_of_max_step(open_fmu, n_substeps):
+    """doStep(n*max_step) runs exactly n RK4 substeps: bitwise equal to n short doSteps."""
+    scenario = SCENARIOS["combined_with_yaw"]
+    inputs = scenario.inputs_per_segment()[0]
+    results = []
+    for n_calls in (1, n_substeps):
+        fmu, _ = open_fmu("cs")
+        set_parameters(fmu, scenario)
+        fmu.enterInitializationMode()
+        fmu.setReal(INPUT_VRS, [inputs[name] for name in INPUTS])
+        fmu.exitInitializationMode()
+        h = n_substeps * STEP / n_calls
+        for k in range(n_calls):
+            fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        results.append(fmu.getReal(STATE_VRS))
+    assert results[0] == results[1]

@@ -66,14 +66,13 @@ def test_fmpy_command_line_simulation_matches_python_run(fmu_path, tmp_path):
 
 
 def test_libcosim_runs_the_fmu_like_fmpy(fmu_path):
-    libcosim = pytest.importorskip("libcosimpy")
+    pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    assert libcosim  # imported for the skip
     log_output_level(CosimLogLevel.ERROR)
     step, blocks, steps_per_block = 1e-3, 10, 100
     initial = {"phi_0": 0.05, "psi_dot_0": -0.1, "U2": 1e-3, "U4": 2e-4}

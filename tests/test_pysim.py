@@ -184,3 +184,11 @@ def test_stale_fmu_is_rebuilt(tmp_path, monkeypatch):
     monkeypatch.setattr(builder, "source_files", lambda: [newer])
     rebuilt = pysim.default_fmu()
     assert rebuilt.stat().st_mtime > stamp
+
+
+def test_plant_recovers_after_a_failed_step(fmu_path):
+    """Torques that overflow the state within one step put the FMU in its Error mode; the next run still works."""
+    scenario = Scenario("overflow", Step(0, 0, 0, 0), duration=0.1, control_step=0.01)
+    blown = simulate(Constant([M * G, 1e200, 1e200, 1e200]), scenario, fmu_path=fmu_path)
+    assert blown.status == "diverged" and "FMU error" in blown.reason and "finite" in blown.reason
+    assert simulate(Constant(HOVER), scenario, fmu_path=fmu_path).status == "ok"

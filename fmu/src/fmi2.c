@@ -81,6 +81,13 @@ static const char *mode_name(Mode mode) {
 
 #define LOG_BUFFER_SIZE 1024
 
+#if defined(__GNUC__)
+#define PRINTF_FORMAT(format_index, first_argument) \
+    __attribute__((format(printf, format_index, first_argument)))
+#else
+#define PRINTF_FORMAT(format_index, first_argument)
+#endif
+
 /* The logger treats its message as a printf format: double every '%'. */
 static void escape_percent(const char *text, char *out, size_t out_size) {
     size_t j = 0;
@@ -106,6 +113,7 @@ static void emit(const fmi2CallbackFunctions *callbacks, const char *instance_na
 }
 
 /* Log through callbacks before an instance exists (fmi2Instantiate). */
+PRINTF_FORMAT(3, 4)
 static void log_instantiation_error(const fmi2CallbackFunctions *callbacks,
                                     const char *instance_name, const char *format, ...) {
     va_list args;
@@ -114,6 +122,7 @@ static void log_instantiation_error(const fmi2CallbackFunctions *callbacks,
     va_end(args);
 }
 
+PRINTF_FORMAT(4, 5)
 static void log_message(const Instance *inst, LogCategory category, fmi2Status status,
                         const char *format, ...) {
     if (!inst->log_enabled[category]) {
