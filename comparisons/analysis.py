@@ -20,8 +20,8 @@ import numpy as np
 from scipy import stats
 
 from .config import Study, ScenarioSpec
-from .metrics import AXES
-from .paper import LABELS, STEP_TABLES
+from .metrics import AXES, step_axes
+from .paper import LABELS, STEP_TABLES, TABLE_NUMBERS
 from .runner import RunOutcome
 
 STEP_METRICS = (("rise_time", "rise_time_s", "Rise time (s)"),
@@ -105,7 +105,6 @@ class Table:
 def step_tables(results: Results, variant: str, scenario: ScenarioSpec) -> list[Table]:
     """The paper's Tables 7-10 layout: one table per stepping axis, rows rise/overshoot/settling
     (+ steady-state error), one column per controller, ``ours (paper p)`` in each cell."""
-    from .metrics import step_axes
     compare = results.study.report.compare_to_paper
     ctrls = scenario.controllers
     tables = []
@@ -129,7 +128,6 @@ def step_tables(results: Results, variant: str, scenario: ScenarioSpec) -> list[
                 v = o.metric(axis, "steady_state_error")
                 row.append(fmt_sig(math.degrees(v) if axis == "psi" else v, 2))
         rows.append(row)
-        from .paper import TABLE_NUMBERS
         tables.append(Table(
             title=f"{AXIS_LABELS[axis]} step response, {results.study.variant(variant).label}",
             header=[AXIS_LABELS[axis]] + [LABELS[c] for c in ctrls], rows=rows,
@@ -168,11 +166,9 @@ def status_table(results: Results) -> Table:
     study = results.study
     cols = [(v, s) for v in study.variants for s in study.scenarios]
     header = ["Controller"] + [f"{v.label}: {s.label}" for v, s in cols]
+    ctrls = list(study.controllers) + [c for s in study.scenarios for c in s.controllers if c not in study.controllers]
     rows = []
-    for c in study.controllers + tuple(x for s in study.scenarios for x in s.controllers
-                                       if x not in study.controllers):
-        if any(r[0] == LABELS[c] for r in rows):
-            continue
+    for c in dict.fromkeys(ctrls):
         row = [LABELS[c]]
         for v, s in cols:
             o = results.get(v.name, s.name, c)
@@ -210,7 +206,6 @@ def _rank(values: np.ndarray) -> np.ndarray:
 
 def ranking(results: Results, variant: str) -> Ranking:
     """Rank every controller on every step metric (per axis) and tracking metric (per scenario)."""
-    from .metrics import step_axes
     ctrls = list(results.study.controllers)
     names, rows = [], []
     for sc in results.step_scenarios:
@@ -246,8 +241,8 @@ def ranking_table(r: Ranking, title: str) -> Table:
     order = sorted(mean, key=lambda c: mean[c])
     rows.append(["Mean rank"] + [f"{LABELS[c]} ({mean[c]:.2f})" for c in order])
     return Table(title=title, header=header, rows=rows,
-                 note="Best first, value in brackets (s, %, m or N² s); – = diverged, error, not settled "
-                      "or not reached, ranked last.")
+                 note="Best first, value in brackets (s, %, m or N² s); – = diverged, error, not settled, "
+                      "not reached or not run, ranked last.")
 
 
 # -- comparison with the paper --------------------------------------------------------------------------
@@ -266,7 +261,6 @@ class Agreement:
 
 def agreement(results: Results, variant: str, scenario: ScenarioSpec) -> list[Agreement]:
     """Best controller and Spearman's rank correlation, ours vs the paper, per axis and metric."""
-    from .metrics import step_axes
     out = []
     ctrls = [c for c in scenario.controllers]
     for axis in step_axes(scenario.reference):
@@ -335,7 +329,6 @@ class Claim:
 
 def _step_values(results: Results, variant: str, scenario: ScenarioSpec) -> dict:
     """values[metric][axis][controller] of our step runs (paper metric names; NaN = missing)."""
-    from .metrics import step_axes
     out: dict = {}
     for paper_name, column, _ in STEP_METRICS:
         out[paper_name] = {axis: {c: results.value(variant, scenario.name, c, axis, column)
@@ -462,7 +455,6 @@ def check_step_claims(results: Results) -> list[Claim]:
     pairs.append((Claim("S10", "… however FBL with pole placement was insufficient",
                         "FBL+PP has the worst mean rank over all step metrics"),
                   lambda v: _fbl_pp_last(v, ctrls)))
-    from .metrics import step_axes
     axes = step_axes(sc.reference)
     paper = {m: {a: {c: row[c] for c in ctrls} for a, row in by_axis.items() if a in axes}
              for m, by_axis in _paper_values().items()}
@@ -484,13 +476,13 @@ def check_tracking_claims(results: Results) -> list[Claim]:
     def rms(variant, sc, c):
         return worst_if_missing(results.value(variant, sc.name, c, "position", "rms_error"))
 
-    def per_scenario(variant, predicate, describe):
+    def per_scenario(variant, needs, predicate, describe):
         hits, total, parts = 0, 0, []
         for sc in scen:
-            if not set(predicate.needs) <= set(sc.controllers):
+            if not set(needs) <= set(sc.controllers):
                 continue
             total += 1
-            ok = predicate(variant, sc)
+            ok = bool(predicate(variant, sc))
             hits += ok
             parts.append(f"{sc.label}: {describe(variant, sc)}")
         return Verdict(hits, total, "; ".join(parts))
@@ -505,50 +497,43 @@ def check_tracking_claims(results: Results) -> list[Claim]:
             parts.append(f"best {LABELS[best]} ({fmt_sig(results.value(variant, sc.name, best, 'position', 'rms_error'))} m)")
         return ", ".join(parts)
 
-    class P:
-        def __init__(self, needs, fn):
-            self.needs, self.fn = needs, fn
-
-        def __call__(self, variant, sc):
-            return bool(self.fn(variant, sc))
-
     def rank_of(variant, sc, c):
         return sorted(sc.controllers, key=lambda x: rms(variant, sc, x)).index(c) + 1
 
     defs = [
         ("T1", "The FBL with LQR was the best controller among them all … the tracking was almost perfect",
          "FBL+LQR has the lowest RMS position error",
-         P(("fbl_lqr",), lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1),
+         ("fbl_lqr",), lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1,
          lambda v, sc: standing(v, sc, "fbl_lqr")),
         ("T2", "The performance of the LQR tracking was lower than that of the other controllers",
          "LQR has the highest RMS position error",
-         P(("lqr",), lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers)),
+         ("lqr",), lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers),
          lambda v, sc: standing(v, sc, "lqr") + f" of {len(sc.controllers)}"),
         ("T3", "The FBL with pole placement was slightly better than the LQR",
          "FBL+PP has a lower RMS position error than LQR",
-         P(("fbl_pp", "lqr"), lambda v, sc: rms(v, sc, "fbl_pp") < rms(v, sc, "lqr")),
+         ("fbl_pp", "lqr"), lambda v, sc: rms(v, sc, "fbl_pp") < rms(v, sc, "lqr"),
          lambda v, sc: f"FBL+PP {fmt_sig(rms(v, sc, 'fbl_pp'))} m vs LQR {fmt_sig(rms(v, sc, 'lqr'))} m"),
         ("T4", "The SMC and the MSMC were also very good in tracking the trajectory",
          "SMC and MSMC both rank in the better half by RMS position error",
-         P(("smc", "msmc"), lambda v, sc: max(rank_of(v, sc, "smc"), rank_of(v, sc, "msmc"))
-           <= len(sc.controllers) // 2),
+         ("smc", "msmc"), lambda v, sc: max(rank_of(v, sc, "smc"), rank_of(v, sc, "msmc"))
+           <= len(sc.controllers) // 2,
          lambda v, sc: f"SMC #{rank_of(v, sc, 'smc')}, MSMC #{rank_of(v, sc, 'msmc')} of {len(sc.controllers)}"),
         ("T5", "… the SMC suffered from the chattering effect [removed by the MSMC]",
          "SMC's chattering index is at least 5 times MSMC's",
-         P(("smc", "msmc"), lambda v, sc: _chatter(results, v, sc, "smc") >= 5.0 * _chatter(results, v, sc, "msmc")),
+         ("smc", "msmc"), lambda v, sc: _chatter(results, v, sc, "smc") >= 5.0 * _chatter(results, v, sc, "msmc"),
          lambda v, sc: f"SMC {fmt_sig(_chatter(results, v, sc, 'smc'))} N/s vs MSMC "
                        f"{fmt_sig(_chatter(results, v, sc, 'msmc'))} N/s"),
         ("T6", "In the trajectory tracking section … the best results are obtained when employing the FBL "
                "control approach with LQR, and the modified SMC",
          "FBL+LQR and MSMC are the two lowest RMS position errors",
-         P(("fbl_lqr", "msmc"), lambda v, sc: {rank_of(v, sc, "fbl_lqr"), rank_of(v, sc, "msmc")} == {1, 2}),
+         ("fbl_lqr", "msmc"), lambda v, sc: {rank_of(v, sc, "fbl_lqr"), rank_of(v, sc, "msmc")} == {1, 2},
          lambda v, sc: standing(v, sc, "fbl_lqr", "msmc")),
     ]
     claims = []
-    for cid, quote, test, predicate, describe in defs:
+    for cid, quote, test, needs, predicate, describe in defs:
         claim = Claim(cid, quote, test)
         for v in results.study.variants:
-            claim.ours[v.name] = per_scenario(v.name, predicate, describe)
+            claim.ours[v.name] = per_scenario(v.name, needs, predicate, describe)
         claims.append(claim)
     return claims
 

@@ -529,7 +529,7 @@ def parse(data: dict, source: str = "<scenario>") -> Study:
     model = _check_model(ck, data.get("model", {}), "model")
     gains = _check_gains(ck, data.get("gains", {}), "gains")
 
-    vt = ck.table(data.get("variants", {"default": {"label": "Default"}}), "variants", None)
+    vt = ck.table(data.get("variants", {"default": {"label": "nominal"}}), "variants", None)
     if not vt:
         raise ck.fail("variants: the table is empty; define at least one variant or leave the table out")
     variants = []

@@ -94,18 +94,19 @@ def _plot_run(ax, run: dict, x, y, thin: bool = True, **kw) -> None:
 
 
 def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: float = 0.02,
-                 title: str = "", dpi: int = 100) -> bytes:
+                 title: str = "", t_max: float | None = None, dpi: int = 100) -> bytes:
     """Step response of one axis for every controller (the paper's Figures 13-16).
 
     ``runs``: dicts with ``name``, ``label``, ``status``, ``diverged_at`` and
     ``time``, ``y`` (SI). ``reference``: ``time``, ``y`` of the commanded value.
-    The shaded band is +-``band`` of the step around the commanded final value.
+    The shaded band is +-``band`` of the step around the commanded final value;
+    ``t_max`` [s] limits the time axis (default: the whole run).
     """
     fig = _figure(7.5, 4.2, left=0.1)
     ax = fig.add_subplot()
     if reference is not None:
         t_ref, y_ref = np.asarray(reference["time"]), _display(axis, reference["y"])
-        ax.plot(t_ref, y_ref, label="reference", **REFERENCE_STYLE)
+        ax.plot(t_ref, y_ref, label="reference", zorder=5, **REFERENCE_STYLE)
         y0, y1 = float(reference.get("y_initial", y_ref[0])), float(y_ref[-1])
         if axis == "psi":
             y0 = math.degrees(float(reference.get("y_initial", 0.0)))
@@ -126,6 +127,8 @@ def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: floa
         lo = max(min(lo_data, y0, y1), min(y0, y1) - 0.6 * span) - 0.05 * span
         hi = min(max(hi_data, y0, y1), max(y0, y1) + 0.6 * span) + 0.05 * span
         ax.set_ylim(lo, hi)
+    if t_max is not None:
+        ax.set_xlim(0.0, t_max)
     _style(ax, "time [s]", f"{AXIS_NAMES[axis]} [{_unit(axis)}]", title)
     ax.legend(loc="lower right", fontsize=8, ncol=2)
     return _png(fig, dpi)
@@ -162,6 +165,13 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
                            label="transient (not in RMS)")
         if run["status"] == "diverged":
             ax3.scatter([x[-1]], [y[-1]], [z[-1]], marker="X", s=80, color=color, edgecolors="black")
+            # Keep the reference readable when the run flew off: frame the reference, with a margin.
+            for ax_, pairs in ((ax3, ((xr, ax3.set_xlim), (yr, ax3.set_ylim), (zr, ax3.set_zlim))),
+                               (ax_top, ((xr, ax_top.set_xlim), (yr, ax_top.set_ylim)))):
+                for values, setter in pairs:
+                    lo, hi = float(np.min(values)), float(np.max(values))
+                    margin = max(0.5, 0.5 * (hi - lo))
+                    setter(lo - margin, hi + margin)
     else:
         for ax in (ax_top, ax_err):
             ax.text(0.5, 0.5, f"{run['label']}: no data\n({run['status']})", ha="center", va="center",

@@ -13,14 +13,11 @@ from __future__ import annotations
 import base64
 import csv
 import html
-import io
 import math
-import platform
 import re
 import shutil
-import sys
 import time
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -28,10 +25,10 @@ import numpy as np
 
 from . import analysis as an
 from . import figures as fg
-from .config import Study, ScenarioSpec, fmu_parameters, MODEL_FIELDS
+from .config import Study, ScenarioSpec, fmu_parameters
 from .metrics import AXES, AXIS_UNITS, METRIC_COLUMNS, step_axes
 from .paper import LABELS, FIGURE_NUMBERS, TRACKING_FIGURES
-from .runner import Backend, RunOutcome, make_executor, run_jobs, STATUS_OK
+from .runner import Backend, RunOutcome, make_executor, run_jobs
 
 METRICS_HEADER = ("variant", "scenario", "kind", "controller", "label", "axis", "status", "diverged_at_s",
                   "rise_time_s", "overshoot_pct", "settling_time_s", "error_unit", "steady_state_error",
@@ -135,6 +132,33 @@ def _toc(doc: Document) -> list[tuple[int, str, str]]:
     return [(b.level, b.text, b.anchor) for b in doc.blocks if isinstance(b, Heading) and b.level in (2, 3)]
 
 
+def _html_toc(doc: Document) -> str:
+    """Nested list of the level-2 and level-3 headings."""
+    e = html.escape
+    parts, sub_open, item_open = ['<nav class="toc"><strong>Contents</strong><ul>'], False, False
+    for level, text, anchor in _toc(doc):
+        link = f'<a href="#{anchor}">{e(text)}</a>'
+        if level == 2:
+            if sub_open:
+                parts.append("</ul>")
+                sub_open = False
+            if item_open:
+                parts.append("</li>")
+            parts.append(f"<li>{link}")
+            item_open = True
+        else:
+            if not sub_open:
+                parts.append("<ul>")
+                sub_open = True
+            parts.append(f"<li>{link}</li>")
+    if sub_open:
+        parts.append("</ul>")
+    if item_open:
+        parts.append("</li>")
+    parts.append("</ul></nav>")
+    return "\n".join(parts)
+
+
 def to_html(doc: Document) -> str:
     """The document as one self-contained HTML page (figures as base64 PNG data URIs)."""
     e = html.escape
@@ -145,18 +169,7 @@ def to_html(doc: Document) -> str:
     for b in doc.blocks:
         if isinstance(b, Heading):
             if not toc_done and b.level == 2:
-                out.append('<nav class="toc"><strong>Contents</strong><ul>')
-                level = 2
-                for lv, text, anchor in _toc(doc):
-                    if lv > level:
-                        out.append("<ul>")
-                    elif lv < level:
-                        out.append("</ul>")
-                    level = lv
-                    out.append(f'<li><a href="#{anchor}">{e(text)}</a></li>')
-                if level == 3:
-                    out.append("</ul>")
-                out.append("</ul></nav>")
+                out.append(_html_toc(doc))
                 toc_done = True
             out.append(f'<h{b.level} id="{b.anchor}">{e(b.text)}</h{b.level}>')
         elif isinstance(b, Para):
@@ -339,6 +352,7 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
                                              "runs": [{**_run_data(o, "time"), "y": o.series.get(axis)}
                                                       for o in runs],
                                              "band": study.metrics.settling_band,
+                                             "t_max": _step_window(runs, axis, sc.duration),
                                              "title": f"{an.AXIS_LABELS[axis]}: {sc.label}, {v.label}",
                                              "dpi": dpi}))
 
@@ -429,6 +443,16 @@ def plan(results: an.Results) -> tuple[Document, list[tuple[FigureBlock, tuple[s
     return doc, tasks
 
 
+def _step_window(runs: list[RunOutcome], axis: str, duration: float) -> float:
+    """Time axis of a step overlay: long enough to see every run settle (or diverge), at most the run."""
+    ends = [o.metric(axis, "settling_time_s") for o in runs] + [o.diverged_at or 0.0 for o in runs]
+    ends = [e for e in ends if e is not None and math.isfinite(e)]
+    unsettled = any(not o.failed and not math.isfinite(o.metric(axis, "settling_time_s")) for o in runs)
+    if unsettled or not ends:
+        return duration
+    return min(duration, max(2.0, 1.5 * max(ends) + 0.5))
+
+
 def _setup(doc: Document, results: an.Results) -> None:
     study = results.study
     params = fmu_parameters()
@@ -449,14 +473,19 @@ def _setup(doc: Document, results: an.Results) -> None:
     doc.heading(3, "Scenarios")
     rows = []
     for sc in study.scenarios:
-        ref = ", ".join(f"{k} = {_value(v)}" for k, v in sc.reference.items() if k != "kind")
+        ref = ", ".join(f"{k} = {_value(v)}" + (f" ({math.degrees(v):.3g}°)" if k == "psi" and v else "")
+                        for k, v in sc.reference.items() if k != "kind")
         rows.append([sc.label, sc.kind + (f" ({ref})" if ref else ""), f"{sc.duration:g} s",
                      f"{sc.control_step * 1e3:g} ms",
                      "; ".join(d.describe() for d in sc.disturbances) or "none",
                      ", ".join(f"{k} = {v:g}" for k, v in sc.initial_state.items()) or "at rest at the origin",
+                     "; ".join(f"{what} " + ", ".join(f"{k} = {_value(v)}" for k, v in table.items())
+                               for what, table in (("plant", sc.plant), ("model", sc.model)) if table) or "none",
                      ", ".join(LABELS[c] for c in sc.controllers)])
     doc.add(TableBlock(an.Table("Scenarios", ["Scenario", "reference (SI: m, rad, s)", "duration", "control step",
-                                              "disturbances", "initial state", "controllers"], rows)))
+                                              "disturbances", "initial state", "overrides", "controllers"], rows,
+                                note="Overrides: FMU parameters (plant) and the parameters the controllers assume "
+                                     "(model) that the scenario changes.")))
     doc.heading(3, "Controllers and gains")
     doc.add(Para("Each controller's gains as used (its defaults from the controllers package, then this study's "
                  "overrides). Torques are in N m, so gains acting on U2-U4 are not comparable with the paper's "
@@ -504,6 +533,8 @@ def _setup(doc: Document, results: an.Results) -> None:
         "Control effort: ∫ (U1 − m g)² + (U2/l)² + (U3/l)² + (U4 b/d)² dt [N² s] of the applied inputs (each "
         "input as the rotor-thrust difference that makes it).",
         "Chattering index: Σ(|ΔU2| + |ΔU3|)/l per second of run [N/s] of the commanded torques.",
+        "Limited time: share of the run [%] in which the applied inputs differ from the commanded ones "
+        "(rotor saturation or a rotor fault).",
         "Angles are in radians in every file; tables and figures show degrees.",
     ]))
     if check:
@@ -624,8 +655,11 @@ def run_study(study: Study, out: str | Path, jobs: int | None = None, backend: B
     say = echo or (lambda s: None)
     t0 = time.perf_counter()
     if backend.simulate == Backend().simulate:
-        import pysim
-        pysim.default_fmu()  # build the FMU once here, not in every worker at the same time
+        try:
+            import pysim
+            pysim.default_fmu()  # build the FMU once here, not in every worker at the same time
+        except Exception as exc:  # every run will then fail and say why; the report is still written
+            say(f"warning: the plant FMU is not available: {type(exc).__name__}: {exc}")
     executor = make_executor(jobs)
     try:
         outcomes = run_jobs(executor, study, str(out), backend,

@@ -24,8 +24,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .config import Job, Study, MODEL_FIELDS
-from .metrics import MetricRow, MetricSettings, run_metrics, step_axes, step_info_control, step_metrics, AXES
+from .config import Job, Study, MODEL_FIELDS, fmu_parameters
+from .metrics import MetricRow, MetricSettings, run_metrics, step_axes, step_info_control, step_metrics
 
 STATUS_OK, STATUS_DIVERGED, STATUS_ERROR = "ok", "diverged", "error"
 
@@ -126,7 +126,6 @@ def _gains_of(controller) -> tuple[dict, list | None]:
 
 def plant_constants(job: Job) -> dict:
     """m, g, l, b, d of the plant (FMU defaults where the job does not set them)."""
-    from .config import fmu_parameters
     defaults = {k: float(v["start"]) for k, v in fmu_parameters().items() if k in ("m", "g", "l", "b", "d")}
     return {k: float(job.plant.get(k, defaults[k])) for k in ("m", "g", "l", "b", "d")}
 

@@ -1,6 +1,5 @@
 """Scenario files: the paper's loads; bad ones fail naming the key, the value and what is allowed."""
 import csv
-import math
 import textwrap
 from pathlib import Path
 

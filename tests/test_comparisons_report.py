@@ -60,6 +60,10 @@ kp_phi = 200.0          # absurd roll gain: the PID run diverges within half a s
 [scenarios.step]
 duration = 3.0
 reference = { kind = "step", x = 1.0, y = 1.0, z = 1.0, psi = 0.5 }
+
+[scenarios.helix]
+duration = 2.0
+reference = { kind = "helix", radius = 0.5, omega = 1.0 }
 """
 
 N_FIGURES_SHORT = 2 * (4 + 1 + 6 + 1 + 1)   # per variant: 4 step overlays, error overlay, 6 tracking, chattering, ranking
@@ -216,11 +220,11 @@ def test_a_diverging_controller_is_marked_and_the_report_still_written(tmp_path)
     path = _write(tmp_path, "diverging", DIVERGING)
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
-    runs = {r["controller"]: r for r in _csv_rows(out / "runs.csv")}
+    runs = {r["controller"]: r for r in _csv_rows(out / "runs.csv") if r["scenario"] == "step"}
     assert runs["pid"]["status"] == "diverged" and 0.0 < float(runs["pid"]["diverged_at_s"]) < 3.0
     assert "out of bounds" in runs["pid"]["message"]
     assert all(runs[c]["status"] == "ok" for c in LABELS if c != "pid")
-    rows = [r for r in _csv_rows(out / "metrics.csv") if r["controller"] == "pid"]
+    rows = [r for r in _csv_rows(out / "metrics.csv") if r["controller"] == "pid" and r["scenario"] == "step"]
     assert len(rows) == 4 and all(r["status"] == "diverged" and r["rise_time_s"] == "" for r in rows)
     at = f"diverged at {float(runs['pid']['diverged_at_s']):.2f} s"
     parsed = _parse_html(out / "index.html")
@@ -229,11 +233,15 @@ def test_a_diverging_controller_is_marked_and_the_report_still_written(tmp_path)
     for t in step_tables:
         pid_column = [row[1] for row in t["rows"][1:]]
         assert all(cell.startswith(at) for cell in pid_column), pid_column
-    # 4 step overlays, SMC/MSMC inputs (on the step test: there is no trajectory), ranking
-    assert len(parsed.images) == 4 + 1 + 1 == len(list((out / "figures").glob("*.png")))
+    # 4 step overlays, error overlay, 6 tracking figures, SMC/MSMC inputs, ranking
+    assert len(parsed.images) == 4 + 1 + 6 + 1 + 1 == len(list((out / "figures").glob("*.png")))
     assert (out / "runs" / "default__step__pid.csv").is_file()       # the truncated series is kept
+    helix = next(t for t in parsed.tables if t["caption"].startswith("Tracking"))
+    pid_row = next(r for r in helix["rows"] if r[0] == "PID")
+    assert pid_row[1].startswith("diverged at") and pid_row[2] == "–"
     md = (out / "report.md").read_text(encoding="utf-8")
     assert at in md and "did not finish normally" in md
+    assert "PID on helix, nominal" in md and "diverged at" in md.split("PID on helix, nominal")[1][:400]
 
 
 class _Raising:
