@@ -172,13 +172,20 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
                     lo, hi = float(np.min(values)), float(np.max(values))
                     margin = max(0.5, 0.5 * (hi - lo))
                     setter(lo - margin, hi + margin)
+        else:
+            # A flat (or nearly flat) path: give z at least 0.5 m so millimetres do not fill the axis.
+            lo, hi = float(min(np.min(z), np.min(zr))), float(max(np.max(z), np.max(zr)))
+            if hi - lo < 0.5:
+                mid = 0.5 * (hi + lo)
+                ax3.set_zlim(mid - 0.25, mid + 0.25)
     else:
         for ax in (ax_top, ax_err):
             ax.text(0.5, 0.5, f"{run['label']}: no data\n({run['status']})", ha="center", va="center",
                     transform=ax.transAxes, fontsize=11, color="darkred")
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")
-    ax3.set_zlabel("z [m]")
+    ax3.set_zlabel("z [m]", labelpad=2)
+    ax3.zaxis.get_major_formatter().set_useOffset(False)
     ax3.set_title("3-D path")
     if has_data:
         ax3.legend(loc="upper left", fontsize=7)

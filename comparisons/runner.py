@@ -178,7 +178,9 @@ def execute(job: Job, settings: MetricSettings, out_dir: str | None, backend: Ba
             path = Path(out_dir) / "runs" / f"{job.file_stem}.csv"
             result.metadata = {**result.metadata, "variant": job.variant, "gains": outcome.gains,
                                "model": dict(job.model)}
-            result.to_csv(path)
+            # The reference's derivatives (16 columns) stay out: they are analytic, and the
+            # run files are the bulk of a report's size.
+            result.to_csv(path, columns=[c for c in columns if "_ref_d" not in c])
             outcome.csv = f"runs/{path.name}"
         if result.status == STATUS_OK:
             outcome.metrics = job_metrics(columns, job, settings)

@@ -140,19 +140,25 @@ class SimulationResult:
         return {"controller": self.controller, "scenario": self.scenario, "status": self.status,
                 "diverged_at": self.diverged_at, "reason": self.reason, "metadata": self.metadata}
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write all signals as CSV (header: column names, as ``fmpy.util.read_csv`` reads).
+    def to_csv(self, path: str | Path, columns: list[str] | None = None) -> Path:
+        """Write signals as CSV (header: column names, as ``fmpy.util.read_csv`` reads).
 
-        Run information (status, reason, ...) goes to a JSON file beside it,
-        ``<path>.json``, so the CSV stays plain numbers.
+        ``columns`` picks the signals (default: all of :meth:`columns`; ``time``
+        always comes first). Values keep full double precision. Run information
+        (status, reason, ...) goes to a JSON file beside it, ``<path>.json``, so
+        the CSV stays plain numbers.
         """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         cols = self.columns()
-        data = np.column_stack(list(cols.values()))
-        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(cols), comments="")
+        names = list(cols) if columns is None else ["time"] + [c for c in columns if c != "time"]
+        unknown = [c for c in names if c not in cols]
+        if unknown:
+            raise KeyError(f"no signal(s) {unknown}; available: {list(cols)}")
+        data = np.column_stack([cols[c] for c in names])
+        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(names), comments="")
         path.with_suffix(path.suffix + ".json").write_text(
-            json.dumps({**self._info(), "units": self.units}, indent=1, default=str))
+            json.dumps({**self._info(), "units": {c: self.units[c] for c in names}}, indent=1, default=str))
         return path
 
     def to_npz(self, path: str | Path) -> Path:
