@@ -44,7 +44,8 @@ class PlantError(RuntimeError):
 
 def default_fmu() -> Path:
     """Path of the FMU to use: ``$QUADROTOR_FMU`` if set, else ``build/Quadrotor.fmu``
-    of this repository, (re)built when missing or older than any of its sources."""
+    of this repository (``~/.cache/quadrotor-fmu/`` for an installed package),
+    (re)built when missing or older than any of its sources."""
     override = os.environ.get(FMU_ENV)
     if override:
         path = Path(override)
@@ -53,7 +54,11 @@ def default_fmu() -> Path:
         return path
     from fmu import builder
 
-    out_dir = Path(builder.__file__).resolve().parent.parent / "build"
+    checkout = Path(builder.__file__).resolve().parent.parent
+    if (checkout / "pyproject.toml").is_file():   # a source checkout: build/ beside the sources
+        out_dir = checkout / "build"
+    else:                                          # an installed package: the user's cache
+        out_dir = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "quadrotor-fmu"
     path = out_dir / "Quadrotor.fmu"
     if not path.is_file() or path.stat().st_mtime < max(p.stat().st_mtime for p in builder.source_files()):
         path = builder.build_fmu(out_dir)

@@ -987,6 +987,12 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 
 #define MODES_CS_STATUS (MODE_STEP_COMPLETE | MODE_TERMINATED | MODE_ERROR)
 
+/* Common checks of the fmi2Get*Status functions: a CS instance after a step, a non-NULL value. */
+static bool enter_status_query(Instance *inst, const char *function, bool value_given) {
+    return enter(inst, function, FOR_CO_SIMULATION, MODES_CS_STATUS)
+           && require(inst, value_given, function, "value is NULL");
+}
+
 /* The status kind s is not provided by this FMU. */
 static fmi2Status status_not_available(Instance *inst, const char *function, fmi2StatusKind s) {
     log_message(inst, LOG_STATUS_ERROR, fmi2Discard,
@@ -997,8 +1003,7 @@ static fmi2Status status_not_available(Instance *inst, const char *function, fmi
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     Instance *inst = (Instance *)c;
-    if (!enter(inst, __func__, FOR_CO_SIMULATION, MODES_CS_STATUS)
-        || !require(inst, value != NULL, __func__, "value is NULL")) {
+    if (!enter_status_query(inst, __func__, value != NULL)) {
         return fmi2Error;
     }
     return status_not_available(inst, __func__, s);
@@ -1006,8 +1011,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     Instance *inst = (Instance *)c;
-    if (!enter(inst, __func__, FOR_CO_SIMULATION, MODES_CS_STATUS)
-        || !require(inst, value != NULL, __func__, "value is NULL")) {
+    if (!enter_status_query(inst, __func__, value != NULL)) {
         return fmi2Error;
     }
     if (s != fmi2LastSuccessfulTime) {
@@ -1019,8 +1023,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     Instance *inst = (Instance *)c;
-    if (!enter(inst, __func__, FOR_CO_SIMULATION, MODES_CS_STATUS)
-        || !require(inst, value != NULL, __func__, "value is NULL")) {
+    if (!enter_status_query(inst, __func__, value != NULL)) {
         return fmi2Error;
     }
     return status_not_available(inst, __func__, s);
@@ -1028,8 +1031,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     Instance *inst = (Instance *)c;
-    if (!enter(inst, __func__, FOR_CO_SIMULATION, MODES_CS_STATUS)
-        || !require(inst, value != NULL, __func__, "value is NULL")) {
+    if (!enter_status_query(inst, __func__, value != NULL)) {
         return fmi2Error;
     }
     if (s != fmi2Terminated) {
@@ -1041,8 +1043,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     Instance *inst = (Instance *)c;
-    if (!enter(inst, __func__, FOR_CO_SIMULATION, MODES_CS_STATUS)
-        || !require(inst, value != NULL, __func__, "value is NULL")) {
+    if (!enter_status_query(inst, __func__, value != NULL)) {
         return fmi2Error;
     }
     return status_not_available(inst, __func__, s);
