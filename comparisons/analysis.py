@@ -337,10 +337,12 @@ def _step_values(results: Results, variant: str, scenario: ScenarioSpec) -> dict
     return out
 
 
-def _paper_values() -> dict:
+def _paper_values(ctrls: list[str], axes) -> dict:
+    """values[metric][axis][controller] of the paper's Tables 7-10, for these controllers and axes."""
     out: dict = {}
     for (axis, metric), row in STEP_TABLES.items():
-        out.setdefault(metric, {})[axis] = dict(row)
+        if axis in axes:
+            out.setdefault(metric, {})[axis] = {c: row[c] for c in ctrls}
     return out
 
 
@@ -455,9 +457,7 @@ def check_step_claims(results: Results) -> list[Claim]:
     pairs.append((Claim("S10", "… however FBL with pole placement was insufficient",
                         "FBL+PP has the worst mean rank over all step metrics"),
                   lambda v: _fbl_pp_last(v, ctrls)))
-    axes = step_axes(sc.reference)
-    paper = {m: {a: {c: row[c] for c in ctrls} for a, row in by_axis.items() if a in axes}
-             for m, by_axis in _paper_values().items()}
+    paper = _paper_values(ctrls, step_axes(sc.reference))
     claims = []
     for claim, check in pairs:
         claim.paper = check(paper)
@@ -539,8 +539,8 @@ def check_tracking_claims(results: Results) -> list[Claim]:
 
 
 def _chatter(results: Results, variant: str, sc: ScenarioSpec, c: str) -> float:
-    v = results.value(variant, sc.name, c, "x", "chattering_N_per_s")
-    return v if math.isfinite(v) else math.nan
+    """Chattering index [N/s] of one run (NaN if it failed or did not run)."""
+    return results.value(variant, sc.name, c, "x", "chattering_N_per_s")
 
 
 def claims_table(claims: list[Claim], results: Results, with_paper: bool) -> Table:
@@ -670,11 +670,8 @@ def discussion(results: Results, claims: list[Claim],
     if results.step_scenarios and study.report.compare_to_paper:
         sc = results.step_scenarios[0]
         ctrls = list(sc.controllers)
-        axes = list(_step_values(results, base.name, sc)["rise_time"])
-        paper_vals = {m: {a: {c: row[c] for c in ctrls} for a, row in by.items() if a in axes}
-                      for m, by in _paper_values().items()}
         ours_mean = _mean_ranks_from(_step_values(results, base.name, sc), ctrls)
-        paper_mean = _mean_ranks_from(paper_vals, ctrls)
+        paper_mean = _mean_ranks_from(_paper_values(ctrls, step_axes(sc.reference)), ctrls)
         shifts = sorted(ctrls, key=lambda c: -abs(ours_mean[c] - paper_mean[c]))
         paras.append(_cap(
             f"{base.label}, mean rank over the step metrics, ours against the paper's tables: "

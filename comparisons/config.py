@@ -30,6 +30,9 @@ CONTROLLER_NAMES = ("pid", "lqr", "fbl_pp", "fbl_lqr", "smc", "msmc")
 MODEL_FIELDS = ("m", "l", "Ix", "Iy", "Iz", "Jr", "b", "d", "g")
 """Plant parameters the controllers know (``controllers.QuadrotorParams`` fields)."""
 
+STATE_NAMES = ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot", "z", "z_dot", "x", "x_dot", "y", "y_dot")
+"""The 12 states (the same as ``controllers.STATE_NAMES``): keys of ``initial_state``."""
+
 DISTURBANCE_KINDS = ("constant", "gust")
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -123,8 +126,7 @@ def fmu_parameters() -> dict[str, dict]:
         out = {v.name: {"type": v.type, "start": v.start, "unit": v.unit, "min": v.min, "max": v.max,
                         "description": v.description}
                for v in md.modelVariables if v.causality == "parameter"}
-    state_initials = {f"{n}_0" for n in ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot",
-                                         "z", "z_dot", "x", "x_dot", "y", "y_dot")}
+    state_initials = {f"{n}_0" for n in STATE_NAMES}
     return {k: v for k, v in out.items() if k not in state_initials}
 
 
@@ -178,8 +180,6 @@ def _check_gains(ck: _Checker, value: Any, key: str) -> dict:
             if isinstance(default, bool):
                 ck.boolean(v, f"{sub}.{gain}")
             elif isinstance(default, (tuple, list)):
-                if not isinstance(v, list):
-                    raise ck.fail(f"{sub}.{gain} = {v!r}: must be a list of {len(default)} numbers")
                 ck.vector(v, f"{sub}.{gain}", len(default))
             elif isinstance(v, list):
                 for i, item in enumerate(v):
@@ -370,7 +370,11 @@ class Study:
         return out
 
     def variant(self, name: str) -> Variant:
-        return next(v for v in self.variants if v.name == name)
+        """The variant called ``name``; KeyError (listing the study's variants) if there is none."""
+        for v in self.variants:
+            if v.name == name:
+                return v
+        raise KeyError(f"unknown variant {name!r}; allowed: {', '.join(v.name for v in self.variants)}")
 
 
 # -- reading ----------------------------------------------------------------------------------------
@@ -385,7 +389,6 @@ SCENARIO_KEYS = ("label", "reference", "duration", "control_step", "controllers"
 DISTURBANCE_KEYS = ("kind", "force", "torque", "start", "end")
 BOUND_KEYS = ("max_tilt", "max_position_error")
 REFERENCE_KINDS = ("step", "helix", "figure_eight", "lee")
-STATE_NAMES = ("phi", "phi_dot", "theta", "theta_dot", "psi", "psi_dot", "z", "z_dot", "x", "x_dot", "y", "y_dot")
 
 
 def _reference(ck: _Checker, value: Any, key: str) -> dict:

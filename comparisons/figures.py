@@ -107,9 +107,9 @@ def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: floa
     if reference is not None:
         t_ref, y_ref = np.asarray(reference["time"]), _display(axis, reference["y"])
         ax.plot(t_ref, y_ref, label="reference", zorder=5, **REFERENCE_STYLE)
-        y0, y1 = float(reference.get("y_initial", y_ref[0])), float(y_ref[-1])
-        if axis == "psi":
-            y0 = math.degrees(float(reference.get("y_initial", 0.0)))
+        # y_initial is in SI (rad for psi), like the series
+        y0 = float(_display(axis, reference.get("y_initial", reference["y"][0])))
+        y1 = float(y_ref[-1])
         half = band * abs(y1 - y0)
         ax.axhspan(y1 - half, y1 + half, color="0.5", alpha=0.15, label=f"±{100 * band:g} % band")
     finite = []

@@ -124,6 +124,23 @@ def _first_crossing(t: np.ndarray, n: np.ndarray, level: float) -> float:
     return float(t[i - 1] + (level - n0) / (n1 - n0) * (t[i] - t[i - 1]))
 
 
+def _after_step(t, y, y_initial: float | None, t_step: float | None):
+    """(t, y, y_initial, t_step) of the samples at or after the step time, checked."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1 or t.size < 2:
+        raise ValueError(f"t and y must be 1-D of the same length, at least 2 samples; got shapes {t.shape} "
+                         f"and {y.shape}")
+    t_step = float(t[0]) if t_step is None else float(t_step)
+    after = t >= t_step - 1e-12
+    if np.count_nonzero(after) < 2:
+        raise ValueError(f"fewer than 2 samples at or after the step time {t_step} s; "
+                         f"the step time must be at least one sample before the last one ({t[-1]} s)")
+    t, y = t[after], y[after]
+    y0 = float(y[0]) if y_initial is None else float(y_initial)
+    return t, y, y0, t_step
+
+
 def step_metrics(t, y, y_final: float, y_initial: float | None = None, t_step: float | None = None,
                  settling_band: float = 0.02, rise_limits: tuple[float, float] = (0.1, 0.9),
                  steady_state_window: float = 1.0) -> StepMetrics:
@@ -154,19 +171,11 @@ def step_metrics(t, y, y_final: float, y_initial: float | None = None, t_step: f
     >>> round(m.rise_time, 4), round(m.settling_time, 4), m.overshoot   # ln 9, ln 50, 0
     (2.1972, 3.912, 0.0)
     """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if t.shape != y.shape or t.ndim != 1:
-        raise ValueError(f"t and y must be 1-D of the same length, got {t.shape} and {y.shape}")
-    t_step = float(t[0]) if t_step is None else float(t_step)
-    after = t >= t_step - 1e-12
-    if np.count_nonzero(after) < 2:
-        raise ValueError(f"fewer than 2 samples at or after the step time {t_step} s")
-    t, y = t[after], y[after]
-    y0 = float(y[0]) if y_initial is None else float(y_initial)
+    t, y, y0, t_step = _after_step(t, y, y_initial, t_step)
     change = float(y_final) - y0
     if change == 0.0 or not math.isfinite(change):
-        raise ValueError(f"no step: y_final = {y_final!r}, y_initial = {y0!r}")
+        raise ValueError(f"no step: y_final = {y_final!r}, y_initial = {y0!r}; a step needs finite values "
+                         "with y_final != y_initial")
     n = (y - y0) / change
 
     lo, hi = rise_limits
@@ -204,12 +213,7 @@ def step_info_control(t, y, y_final: float, y_initial: float | None = None, t_st
     """
     import control
 
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    t_step = float(t[0]) if t_step is None else float(t_step)
-    after = t >= t_step - 1e-12
-    t, y = t[after], y[after]
-    y0 = float(y[0]) if y_initial is None else float(y_initial)
+    t, y, y0, t_step = _after_step(t, y, y_initial, t_step)
     return control.step_info(y - y0, T=t - t_step, yfinal=float(y_final) - y0,
                              SettlingTimeThreshold=settling_band, RiseTimeLimits=tuple(rise_limits))
 
@@ -231,8 +235,18 @@ def tracking_metrics(columns: Mapping[str, np.ndarray], transient: float = 3.0) 
     """RMS and peak error per axis and of the position error norm for ``t >= transient``.
 
     ``columns`` maps names to arrays: ``time``, ``x``, ``y``, ``z``, ``psi`` and
-    ``x_ref`` ... ``psi_ref``. Keys of the returned dicts: ``x, y, z, psi, position``.
-    NaN when no sample lies after the transient.
+    ``x_ref`` ... ``psi_ref`` (SI: m, rad; shape (N,) each). Keys of the returned dicts:
+    ``x, y, z, psi, position``, values in m (rad for psi). NaN when no sample lies
+    after the transient [s].
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 5.0, 6)
+    >>> zero = np.zeros(6)
+    >>> cols = {"time": t, "x": zero + 0.3, "y": zero + 0.4, "z": zero, "psi": zero,
+    ...         "x_ref": zero, "y_ref": zero, "z_ref": zero, "psi_ref": zero}
+    >>> round(tracking_metrics(cols, transient=1.0).rms["position"], 6)
+    0.5
     """
     t = np.asarray(columns["time"], dtype=float)
     keep = t >= transient - 1e-12
@@ -260,8 +274,18 @@ def control_effort(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]
                    applied: bool = True) -> float:
     """Integral of the squared input deviation from hover, in force units [N^2 s] (see module doc).
 
-    ``plant`` holds ``m, g, l, b, d``. Uses ``U1_applied ... U4_applied`` (or the
-    commanded ``U1 ... U4`` with ``applied=False``).
+    ``plant`` holds ``m`` [kg], ``g`` [m/s^2], ``l`` [m], ``b`` [N s^2], ``d`` [N m s^2].
+    ``columns`` holds ``time`` [s] and ``U1_applied ... U4_applied`` [N, N m] (or the
+    commanded ``U1 ... U4`` with ``applied=False``), shape (N,) each.
+
+    Examples
+    --------
+    >>> plant = {"m": 0.65, "g": 9.81, "l": 0.23, "b": 3.13e-5, "d": 7.5e-7}
+    >>> t = np.linspace(0.0, 2.0, 3)
+    >>> cols = {"time": t, "U1_applied": np.full(3, 0.65 * 9.81 + 1.0), "U2_applied": np.zeros(3),
+    ...         "U3_applied": np.zeros(3), "U4_applied": np.zeros(3)}
+    >>> round(control_effort(cols, plant), 9)       # (1 N)^2 over 2 s
+    2.0
     """
     names = tuple(f"U{i}_applied" if applied else f"U{i}" for i in range(1, 5))
     t = np.asarray(columns["time"], dtype=float)
@@ -272,7 +296,14 @@ def control_effort(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]
 
 
 def chattering(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]) -> float:
-    """Total variation of the commanded roll and pitch torques per second, as thrust [N/s]."""
+    """Total variation of the commanded roll and pitch torques per second, as thrust [N/s].
+
+    ``columns``: ``time`` [s], ``U2``, ``U3`` [N m], shape (N,) each; ``plant``: ``l`` [m].
+
+    >>> t = np.linspace(0.0, 1.0, 3)
+    >>> round(chattering({"time": t, "U2": np.array([0.0, 0.23, 0.0]), "U3": np.zeros(3)}, {"l": 0.23}), 9)
+    2.0
+    """
     t = np.asarray(columns["time"], dtype=float)
     if t.size < 2 or t[-1] <= t[0]:
         return 0.0
@@ -282,7 +313,18 @@ def chattering(columns: Mapping[str, np.ndarray], plant: Mapping[str, float]) ->
 
 
 def limited_time_pct(columns: Mapping[str, np.ndarray], rtol: float = 1e-9) -> float:
-    """Share of the run's time [%] with any applied input differing from the commanded one."""
+    """Share of the run's time [%] with any applied input differing from the commanded one.
+
+    ``columns``: ``time`` [s], ``U1 ... U4`` and ``U1_applied ... U4_applied``, shape (N,)
+    each; sample k's inputs count over [t_k, t_k+1). ``rtol``: relative tolerance of "equal".
+
+    >>> t = np.linspace(0.0, 4.0, 5)
+    >>> cols = {"time": t, **{f"U{i}": np.ones(5) for i in range(1, 5)},
+    ...         **{f"U{i}_applied": np.ones(5) for i in range(1, 5)}}
+    >>> cols["U1_applied"] = np.array([1.0, 0.5, 1.0, 1.0, 1.0])   # limited over [1, 2) s
+    >>> limited_time_pct(cols)
+    25.0
+    """
     t = np.asarray(columns["time"], dtype=float)
     if t.size < 2:
         return 0.0

@@ -1,5 +1,6 @@
 """Helpers shared by the controllers: gain validation, angle wrapping, the exact
-inversion of desired accelerations into thrust and attitude, sign and saturation.
+inversion of desired accelerations into thrust and attitude, the tilt-compensated
+thrust, clamped conditional integration, sign and saturation.
 
 Everything here works on plain floats (``math``), because ``control()`` runs once
 per 1 ms step in Python.
@@ -10,23 +11,42 @@ import math
 from dataclasses import fields, replace
 
 TWO_PI = 2.0 * math.pi
+HALF_PI = 0.5 * math.pi
+
+# rule name -> (test, how the message says it)
+_RULES = {"positive": (lambda x: x > 0, "> 0"),
+          "nonnegative": (lambda x: x >= 0, ">= 0"),
+          "negative": (lambda x: x < 0, "< 0")}
+
+
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
 
 
 def check_gains(obj, positive=(), nonnegative=(), vectors=()) -> None:
     """Validate a gains dataclass: named fields finite and > 0 / >= 0.
 
     ``vectors`` maps a field name to (length, rule) for tuple fields, rule
-    ``"positive"``, ``"nonnegative"`` or ``"negative"`` (for poles).
+    ``"positive"``, ``"nonnegative"`` or ``"negative"`` (for poles); such a field
+    is stored back as a tuple of floats. Raises ValueError naming the field, its
+    value and what is allowed.
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass
+    ... class G:
+    ...     k: float = -1.0
+    >>> check_gains(G(), positive=["k"])
+    Traceback (most recent call last):
+    ...
+    ValueError: G.k = -1.0: must be a finite number > 0
     """
     owner = type(obj).__name__
-    for name in positive:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise ValueError(f"{owner}.{name} = {v!r}: must be a finite number > 0")
-    for name in nonnegative:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"{owner}.{name} = {v!r}: must be a finite number >= 0")
+    for names, rule in ((positive, "positive"), (nonnegative, "nonnegative")):
+        ok, text = _RULES[rule]
+        for name in names:
+            v = getattr(obj, name)
+            if not (_is_number(v) and ok(v)):
+                raise ValueError(f"{owner}.{name} = {v!r}: must be a finite number {text}")
     for name, (length, rule) in dict(vectors).items():
         v = getattr(obj, name)
         try:
@@ -35,16 +55,35 @@ def check_gains(obj, positive=(), nonnegative=(), vectors=()) -> None:
             raise ValueError(f"{owner}.{name} = {v!r}: must be a sequence of {length} numbers") from None
         if len(values) != length:
             raise ValueError(f"{owner}.{name} = {v!r}: must hold {length} numbers, not {len(values)}")
-        ok = {"positive": lambda x: x > 0, "nonnegative": lambda x: x >= 0,
-              "negative": lambda x: x < 0}[rule]
+        ok, text = _RULES[rule]
         if not all(math.isfinite(x) and ok(x) for x in values):
-            raise ValueError(f"{owner}.{name} = {v!r}: every entry must be a finite number "
-                             f"{ {'positive': '> 0', 'nonnegative': '>= 0', 'negative': '< 0'}[rule] }")
+            raise ValueError(f"{owner}.{name} = {v!r}: every entry must be a finite number {text}")
         object.__setattr__(obj, name, values)
 
 
+def check_angle(obj, name: str, upper: float = HALF_PI) -> None:
+    """Validate an angle field of a gains dataclass: a finite number in (0, ``upper``) [rad]."""
+    v = getattr(obj, name)
+    if not (_is_number(v) and 0 < v < upper):
+        raise ValueError(f"{type(obj).__name__}.{name} = {v!r} rad: must be a number in (0, {upper:.4g}) rad"
+                         + (" (0 to 90 deg)" if upper == HALF_PI else ""))
+
+
+def check_flags(obj, *names: str) -> None:
+    """Validate Boolean fields of a gains dataclass (exactly True or False)."""
+    for name in names:
+        v = getattr(obj, name)
+        if not isinstance(v, bool):
+            raise ValueError(f"{type(obj).__name__}.{name} = {v!r}: must be True or False")
+
+
 def with_overrides(gains, **overrides):
-    """Copy of a gains dataclass with some fields replaced; unknown names raise ValueError."""
+    """Copy of a gains dataclass with some fields replaced; unknown names raise ValueError.
+
+    >>> from controllers.pid import PIDGains
+    >>> with_overrides(PIDGains(), kp_z=8.0).kp_z
+    8.0
+    """
     allowed = [f.name for f in fields(gains)]
     unknown = sorted(set(overrides) - set(allowed))
     if unknown:
@@ -53,7 +92,11 @@ def with_overrides(gains, **overrides):
 
 
 def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi) [rad]."""
+    """Angle wrapped to [-pi, pi) [rad].
+
+    >>> round(wrap_angle(3 * math.pi / 2), 6)
+    -1.570796
+    """
     return (a + math.pi) % TWO_PI - math.pi
 
 
@@ -67,6 +110,37 @@ def sat(s: float) -> float:
     return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
 
 
+def integrate_clamped(integral: float, error: float, dt: float, zone: float, limit: float) -> float:
+    """One forward-Euler step of an anti-windup integral: ``integral + error dt`` clamped
+    to +-``limit``, but only while |error| < ``zone`` (conditional integration); else unchanged.
+
+    >>> integrate_clamped(0.0, 0.1, 1e-3, zone=0.15, limit=1.0)
+    0.0001
+    >>> integrate_clamped(0.0, 0.2, 1e-3, zone=0.15, limit=1.0)   # outside the zone
+    0.0
+    """
+    if -zone < error < zone:
+        integral += error * dt
+        return limit if integral > limit else (-limit if integral < -limit else integral)
+    return integral
+
+
+def tilt_compensated_thrust(az: float, phi: float, theta: float, m: float, g: float) -> float:
+    """U1 = m (g + az) / (cos phi cos theta) [N], the tilt factor floored at 0.5, U1 >= 0.
+
+    ``az`` is the desired vertical acceleration [m/s^2] (z up), ``phi``, ``theta`` the
+    measured roll and pitch [rad].
+
+    >>> round(tilt_compensated_thrust(0.0, 0.0, 0.0, 0.65, 9.81), 4)   # hover
+    6.3765
+    """
+    tilt = math.cos(phi) * math.cos(theta)
+    if tilt < 0.5:
+        tilt = 0.5
+    U1 = m * (g + az) / tilt
+    return U1 if U1 > 0.0 else 0.0
+
+
 def invert_acceleration(ax: float, ay: float, az: float, psi: float, m: float, g: float,
                         max_tilt: float) -> tuple[float, float, float]:
     """Thrust and attitude that give the world-frame acceleration (ax, ay, az) at yaw psi.
@@ -78,7 +152,12 @@ def invert_acceleration(ax: float, ay: float, az: float, psi: float, m: float, g
         phi_d   = asin(m (ax sin psi - ay cos psi) / U1)
 
     ``az + g`` is floored at 0.1 g (the quadrotor cannot pull down) and both
-    angles are clamped to +-``max_tilt`` [rad]. Returns (U1 [N], phi_d, theta_d [rad]).
+    angles are clamped to +-``max_tilt`` [rad]. Accelerations in m/s^2, psi in rad,
+    m in kg, g in m/s^2. Returns (U1 [N], phi_d [rad], theta_d [rad]).
+
+    >>> U1, phi_d, theta_d = invert_acceleration(0.0, 0.0, 0.0, 0.0, 0.65, 9.81, 0.6)
+    >>> round(U1, 4), phi_d, theta_d                      # hover
+    (6.3765, 0.0, 0.0)
     """
     azg = az + g
     floor = 0.1 * g

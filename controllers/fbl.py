@@ -82,17 +82,16 @@ import control as ct
 from .base import Controller, ControllerError
 from .params import QuadrotorParams
 from .linear_model import integrator_chain
-from ._common import check_gains, TWO_PI
+from ._common import check_angle, check_flags, check_gains, wrap_angle
 
 
-def _kinematics(p: QuadrotorParams, state, zeta: float, xi: float, omega_r: float, gyro: bool = True):
-    """Shared terms of the linearisation (plain floats, yaw frame). Internal."""
-    phi, phid, th, thd, psi, psid = state[:6]
+def _kinematics(p: QuadrotorParams, state, omega_r: float, gyro: bool = True):
+    """Shared terms of the linearisation (plain floats, yaw frame; they depend on the
+    angles and rates only). Returns cos phi, c, dc/dphi, dc/dtheta, r_dot, the drift
+    part of r_ddot and f_psi. Internal."""
+    phi, phid, th, thd, _, psid = state[:6]
     cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
-    m = p.m
-    a1 = (p.Iy - p.Iz) / p.Ix
-    a2 = (p.Iz - p.Ix) / p.Iy
-    a3 = (p.Ix - p.Iy) / p.Iz
+    a1, a2, a3 = p.inertia_ratios
     orr = omega_r if gyro else 0.0
     f_phi = a1 * thd * psid + p.Jr / p.Ix * thd * orr
     f_th = a2 * phid * psid - p.Jr / p.Iy * phid * orr
@@ -144,7 +143,7 @@ def decoupling(params: QuadrotorParams, state, zeta: float, xi: float, omega_r: 
     """
     p = params
     s = [float(v) for v in state]
-    cph, c, cf, cth_, rd, e, f_psi = _kinematics(p, s, zeta, xi, omega_r, gyro)
+    cph, c, cf, cth_, rd, e, f_psi = _kinematics(p, s, omega_r, gyro)
     psi, m = s[4], p.m
     bx = _rot(psi, [(zeta * e[i] + 2.0 * xi * rd[i]) / m for i in range(3)])
     Ec = (-c[1], c[0], 0.0)
@@ -168,7 +167,7 @@ def output_derivatives(params: QuadrotorParams, state, zeta: float, xi: float) -
     """
     p = params
     s = [float(v) for v in state]
-    cph, c, cf, cth_, rd, e, f_psi = _kinematics(p, s, zeta, xi, 0.0, False)
+    cph, c, cf, cth_, rd, e, f_psi = _kinematics(p, s, 0.0, False)
     psi, m = s[4], p.m
     r = _rot(psi, c)
     rdot = _rot(psi, rd)
@@ -220,6 +219,7 @@ class FeedbackLinearizingController(Controller):
         self._omega_r = p.rotor_speed_sum(p.hover_thrust, 0.0, 0.0, 0.0)
 
     def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """U, shape (4,) [N, N m, N m, N m], for ``state`` (12,) and ``reference`` (4, 5) at ``t`` [s]."""
         p = self.params
         G = self.gains
         s = state.tolist()
@@ -238,7 +238,7 @@ class FeedbackLinearizingController(Controller):
                 f"{self.label}: pitch near +-90 deg (|theta| = {math.degrees(abs(th)):.1f} deg >= "
                 f"{math.degrees(G.tilt_limit):.1f} deg): Euler-angle model singular, thrust horizontal")
         m = p.m
-        cph, c, cf, ctv, rd, e, f_psi = _kinematics(p, s, zeta, xi, self._omega_r, G.gyro)
+        cph, c, cf, ctv, rd, e, f_psi = _kinematics(p, s, self._omega_r, G.gyro)
         psi = s[4]
         cps, sps = math.cos(psi), math.sin(psi)
         # world-frame r and r_dot
@@ -256,7 +256,7 @@ class FeedbackLinearizingController(Controller):
         v2 = rz[4] - (k[0] * (s[6] - rz[0]) + k[1] * (s[7] - rz[1])
                       + k[2] * (zeta * r2 / m - p.g - rz[2]) + k[3] * ((zeta * q2 + xi * r2) / m - rz[3]))
         k = self._kpsi
-        epsi = (psi - rpsi[0] + math.pi) % TWO_PI - math.pi
+        epsi = wrap_angle(psi - rpsi[0])
         v3 = rpsi[2] - (k[0] * epsi + k[1] * (s[5] - rpsi[1]))
         # w = D^-1 (v - b): psi row first, then the 3x3 block by projections (yaw frame)
         a4 = v3 - f_psi                      # psi_ddot the torque U4 must produce
@@ -280,11 +280,9 @@ class FeedbackLinearizingController(Controller):
 
 
 def _check_common(g) -> None:
-    check_gains(g, positive=("min_thrust_ratio", "tilt_limit"))
-    if not g.tilt_limit < math.pi / 2:
-        raise ValueError(f"{type(g).__name__}.tilt_limit = {g.tilt_limit!r} rad: must be < pi/2")
-    if not isinstance(g.gyro, bool):
-        raise ValueError(f"{type(g).__name__}.gyro = {g.gyro!r}: must be True or False")
+    check_gains(g, positive=("min_thrust_ratio",))
+    check_angle(g, "tilt_limit")
+    check_flags(g, "gyro")
 
 
 @dataclass(frozen=True)

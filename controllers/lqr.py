@@ -24,7 +24,8 @@ Deviations from the paper, and choices it leaves open:
 - Optional (``feedforward=True``, off by default): X_d also holds the roll/pitch and
   their rates that the reference acceleration and jerk need at hover
   (theta_d = (x_ddot_d cos psi + y_ddot_d sin psi)/g, phi_d = (x_ddot_d sin psi -
-  y_ddot_d cos psi)/g), and U gets m z_ddot_d and Iz psi_ddot_d added.
+  y_ddot_d cos psi)/g at the measured psi, and their time derivatives, which hold the
+  jerk and the measured psi_dot), and U gets m z_ddot_d and Iz psi_ddot_d added.
 - Heading: K is designed at psi = 0, where x_ddot = +g theta and y_ddot = -g phi.
   At another heading the same theta accelerates along the nose, not along x, so
   with ``yaw_frame=True`` (default) the x, y position and velocity errors are
@@ -54,8 +55,8 @@ import control as ct
 
 from .base import Controller
 from .params import QuadrotorParams
-from .linear_model import hover_linearization
-from ._common import check_gains, TWO_PI
+from .linear_model import hover_input, hover_linearization
+from ._common import check_flags, check_gains, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -88,9 +89,7 @@ class LQRGains:
 
     def __post_init__(self) -> None:
         check_gains(self, vectors={"q": (12, "nonnegative"), "r": (4, "positive")})
-        for name in ("feedforward", "yaw_frame"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"LQRGains.{name} = {getattr(self, name)!r}: must be True or False")
+        check_flags(self, "feedforward", "yaw_frame")
 
 
 class LQRController(Controller):
@@ -138,12 +137,12 @@ class LQRController(Controller):
         R = np.diag(self.gains.r)
         K, _, _ = ct.lqr(A, B, Q, R)
         self.K = np.asarray(K, dtype=float)
-        p = self.params
-        self._u0 = np.array([p.hover_thrust, 0.0, 0.0, 0.0])
+        self._u0 = hover_input(self.params)
         self._xd = np.zeros(12)
         self.reset()
 
     def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """U, shape (4,) [N, N m, N m, N m], for ``state`` (12,) and ``reference`` (4, 5) at ``t`` [s]."""
         r = reference
         xd = self._xd
         xd[4] = r[3, 0]
@@ -155,21 +154,25 @@ class LQRController(Controller):
         xd[10] = r[1, 0]
         xd[11] = r[1, 1]
         u = self._u0
-        if self.gains.feedforward:
-            p = self.params
+        G = self.gains
+        if G.feedforward or G.yaw_frame:
             psi = float(state[4])
             c, s = math.cos(psi), math.sin(psi)
+        if G.feedforward:
+            p = self.params
             ax, ay, jx, jy = float(r[0, 2]), float(r[1, 2]), float(r[0, 3]), float(r[1, 3])
-            xd[0] = (ax * s - ay * c) / p.g
-            xd[1] = (jx * s - jy * c) / p.g
-            xd[2] = (ax * c + ay * s) / p.g
-            xd[3] = (jx * c + jy * s) / p.g
+            psid = float(state[5])
+            # phi_d, theta_d of the hover linearisation at heading psi, and their time
+            # derivatives (the jerk terms and the rotation of the heading, psi_dot)
+            along, across = ax * c + ay * s, ax * s - ay * c
+            xd[0] = across / p.g
+            xd[1] = (jx * s - jy * c + psid * along) / p.g
+            xd[2] = along / p.g
+            xd[3] = (jx * c + jy * s - psid * across) / p.g
             u = u + np.array([p.m * r[2, 2], 0.0, 0.0, p.Iz * r[3, 2]])
         e = state - xd
-        e[4] = (e[4] + math.pi) % TWO_PI - math.pi
-        if self.gains.yaw_frame:
-            psi = float(state[4])
-            c, s = math.cos(psi), math.sin(psi)
+        e[4] = wrap_angle(e[4])
+        if G.yaw_frame:
             ex, ey, evx, evy = float(e[8]), float(e[10]), float(e[9]), float(e[11])
             e[8], e[10] = c * ex + s * ey, -s * ex + c * ey
             e[9], e[11] = c * evx + s * evy, -s * evx + c * evy

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 
 @dataclass(frozen=True)
@@ -52,9 +53,8 @@ class QuadrotorParams:
         for f in fields(self):
             value = getattr(self, f.name)
             allowed_zero = f.name == "Jr"
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (
-                value == 0 and not allowed_zero
-            ):
+            number = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            if not number or value < 0 or (value == 0 and not allowed_zero):
                 rule = ">= 0" if allowed_zero else "> 0"
                 raise ValueError(f"QuadrotorParams.{f.name} = {value!r}: must be a finite number {rule}")
 
@@ -62,6 +62,16 @@ class QuadrotorParams:
     def hover_thrust(self) -> float:
         """Thrust that balances gravity, m g [N]."""
         return self.m * self.g
+
+    @cached_property
+    def inertia_ratios(self) -> tuple[float, float, float]:
+        """(a1, a2, a3) = ((Iy - Iz)/Ix, (Iz - Ix)/Iy, (Ix - Iy)/Iz) [-] of the rotational
+        equations (notes section 2); computed once per parameter set.
+
+        >>> [round(a, 4) for a in QuadrotorParams().inertia_ratios]
+        [-0.7333, 0.7333, 0.0]
+        """
+        return ((self.Iy - self.Iz) / self.Ix, (self.Iz - self.Ix) / self.Iy, (self.Ix - self.Iy) / self.Iz)
 
     def with_values(self, **values: float) -> "QuadrotorParams":
         """Return a copy with some parameters replaced; unknown names raise ValueError."""

@@ -50,14 +50,14 @@ Examples
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .base import Controller
 from .params import QuadrotorParams
-from ._common import check_gains, invert_acceleration, TWO_PI
+from ._common import (check_angle, check_gains, integrate_clamped, invert_acceleration,
+                      tilt_compensated_thrust, wrap_angle)
 
 
 @dataclass(frozen=True)
@@ -116,10 +116,8 @@ class PIDGains:
     max_tilt: float = 0.6
 
     def __post_init__(self) -> None:
-        names = [n for n in self.__dataclass_fields__ if n != "max_tilt"]
-        check_gains(self, nonnegative=names)
-        if not (isinstance(self.max_tilt, (int, float)) and 0 < self.max_tilt < math.pi / 2):
-            raise ValueError(f"PIDGains.max_tilt = {self.max_tilt!r} rad: must be in (0, pi/2)")
+        check_gains(self, nonnegative=[n for n in self.__dataclass_fields__ if n != "max_tilt"])
+        check_angle(self, "max_tilt")
 
 
 class PIDController(Controller):
@@ -154,48 +152,31 @@ class PIDController(Controller):
         self._iphi = self._itheta = self._ipsi = 0.0
 
     def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """U, shape (4,) [N, N m, N m, N m], for ``state`` (12,) and ``reference`` (4, 5) at ``t`` [s]."""
         G = self.gains
         m, g, dt = self.params.m, self.params.g, self.dt
         phi, phid, th, thd, psi, psid, z, zd, x, xd, y, yd = state.tolist()
         rx, ry, rz, rpsi = reference.tolist()
-        lim, lima = G.i_limit, G.i_limit_att
 
+        # position and altitude: desired world accelerations
         ex, ey, ez = rx[0] - x, ry[0] - y, rz[0] - z
-        zone, zone_a = G.i_zone, G.i_zone_att
-        ix, iy, iz = self._ix, self._iy, self._iz
-        if -zone < ex < zone:
-            ix += ex * dt
-            self._ix = ix = lim if ix > lim else (-lim if ix < -lim else ix)
-        if -zone < ey < zone:
-            iy += ey * dt
-            self._iy = iy = lim if iy > lim else (-lim if iy < -lim else iy)
-        if -zone < ez < zone:
-            iz += ez * dt
-            self._iz = iz = lim if iz > lim else (-lim if iz < -lim else iz)
+        zone, lim = G.i_zone, G.i_limit
+        self._ix = ix = integrate_clamped(self._ix, ex, dt, zone, lim)
+        self._iy = iy = integrate_clamped(self._iy, ey, dt, zone, lim)
+        self._iz = iz = integrate_clamped(self._iz, ez, dt, zone, lim)
         ax = rx[2] + G.kp_x * ex + G.kd_x * (rx[1] - xd) + G.ki_x * ix
         ay = ry[2] + G.kp_y * ey + G.kd_y * (ry[1] - yd) + G.ki_y * iy
         az = rz[2] + G.kp_z * ez + G.kd_z * (rz[1] - zd) + G.ki_z * iz
 
         _, phi_d, theta_d = invert_acceleration(ax, ay, az, psi, m, g, G.max_tilt)
-        tilt = math.cos(phi) * math.cos(th)
-        if tilt < 0.5:
-            tilt = 0.5
-        U1 = m * (g + az) / tilt
-        if U1 < 0.0:
-            U1 = 0.0
+        U1 = tilt_compensated_thrust(az, phi, th, m, g)
 
-        ephi, eth = phi_d - phi, theta_d - th
-        epsi = (rpsi[0] - psi + math.pi) % TWO_PI - math.pi
-        ip, it, iw = self._iphi, self._itheta, self._ipsi
-        if -zone_a < ephi < zone_a:
-            ip += ephi * dt
-            self._iphi = ip = lima if ip > lima else (-lima if ip < -lima else ip)
-        if -zone_a < eth < zone_a:
-            it += eth * dt
-            self._itheta = it = lima if it > lima else (-lima if it < -lima else it)
-        if -zone_a < epsi < zone_a:
-            iw += epsi * dt
-            self._ipsi = iw = lima if iw > lima else (-lima if iw < -lima else iw)
+        # attitude and heading: torques
+        ephi, eth, epsi = phi_d - phi, theta_d - th, wrap_angle(rpsi[0] - psi)
+        zone, lim = G.i_zone_att, G.i_limit_att
+        self._iphi = ip = integrate_clamped(self._iphi, ephi, dt, zone, lim)
+        self._itheta = it = integrate_clamped(self._itheta, eth, dt, zone, lim)
+        self._ipsi = iw = integrate_clamped(self._ipsi, epsi, dt, zone, lim)
         U2 = G.kp_phi * ephi - G.kd_phi * phid + G.ki_phi * ip
         U3 = G.kp_theta * eth - G.kd_theta * thd + G.ki_theta * it
         U4 = G.kp_psi * epsi + G.kd_psi * (rpsi[1] - psid) + G.ki_psi * iw

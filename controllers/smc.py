@@ -49,14 +49,14 @@ Examples
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .base import Controller
 from .params import QuadrotorParams
-from ._common import check_gains, invert_acceleration, TWO_PI
+from ._common import (check_angle, check_gains, invert_acceleration, sat, sign, tilt_compensated_thrust,
+                      wrap_angle)
 
 _AXES = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -97,8 +97,7 @@ class SMCGains:
     def __post_init__(self) -> None:
         check_gains(self, positive=[f"lam_{a}" for a in _AXES],
                     nonnegative=[f"k_{a}" for a in _AXES] + [f"eps_{a}" for a in _AXES])
-        if not (isinstance(self.max_tilt, (int, float)) and 0 < self.max_tilt < math.pi / 2):
-            raise ValueError(f"{type(self).__name__}.max_tilt = {self.max_tilt!r} rad: must be in (0, pi/2)")
+        check_angle(self, "max_tilt")
 
 
 @dataclass(frozen=True)
@@ -132,17 +131,18 @@ class SMCController(Controller):
     name = "smc"
     label = "SMC"
     gains_class = SMCGains
+    _switch = staticmethod(sign)
+    """The switching function sw of the reaching law, applied to S_q * _scale[q]."""
 
     def __init__(self, params: QuadrotorParams | None = None, gains: SMCGains | None = None) -> None:
         super().__init__(params)
         self.gains = gains if gains is not None else self.gains_class()
-        self._inv_width = self._widths()
-        p = self.params
-        self._a = ((p.Iy - p.Iz) / p.Ix, (p.Iz - p.Ix) / p.Iy, (p.Ix - p.Iy) / p.Iz)
+        self._scale = self._scales()
         self.reset()
 
-    def _widths(self):
-        return None       # sgn switching
+    def _scales(self) -> tuple[float, ...]:
+        """Factor on S_q before the switching function, per axis: 1 for sgn (scale-free)."""
+        return (1.0,) * len(_AXES)
 
     def reset(self, dt: float | None = None) -> None:
         super().reset(dt)
@@ -150,52 +150,41 @@ class SMCController(Controller):
         self._omega_r = p.rotor_speed_sum(p.hover_thrust, 0.0, 0.0, 0.0)
 
     def control(self, t: float, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """U, shape (4,) [N, N m, N m, N m], for ``state`` (12,) and ``reference`` (4, 5) at ``t`` [s]."""
         G = self.gains
         p = self.params
         m, g = p.m, p.g
         phi, phid, th, thd, psi, psid, z, zd, x, xd, y, yd = state.tolist()
         rx, ry, rz, rpsi = reference.tolist()
-        w = self._inv_width
-        if w is None:
-            def sw(s, _i):
-                return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-        else:
-            def sw(s, i):
-                s = s * w[i]
-                return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+        sw, w = self._switch, self._scale
 
         # outer loop: desired accelerations
         edx = xd - rx[1]
         S = G.lam_x * (x - rx[0]) + edx
-        ax = rx[2] - G.lam_x * edx - G.eps_x * sw(S, 0) - G.k_x * S
+        ax = rx[2] - G.lam_x * edx - G.eps_x * sw(S * w[0]) - G.k_x * S
         edy = yd - ry[1]
         S = G.lam_y * (y - ry[0]) + edy
-        ay = ry[2] - G.lam_y * edy - G.eps_y * sw(S, 1) - G.k_y * S
+        ay = ry[2] - G.lam_y * edy - G.eps_y * sw(S * w[1]) - G.k_y * S
         edz = zd - rz[1]
         S = G.lam_z * (z - rz[0]) + edz
-        az = rz[2] - G.lam_z * edz - G.eps_z * sw(S, 2) - G.k_z * S
+        az = rz[2] - G.lam_z * edz - G.eps_z * sw(S * w[2]) - G.k_z * S
 
         _, phi_d, theta_d = invert_acceleration(ax, ay, az, psi, m, g, G.max_tilt)
-        tilt = math.cos(phi) * math.cos(th)
-        if tilt < 0.5:
-            tilt = 0.5
-        U1 = m * (g + az) / tilt
-        if U1 < 0.0:
-            U1 = 0.0
+        U1 = tilt_compensated_thrust(az, phi, th, m, g)
 
         # inner loop (desired angle rates and accelerations taken as zero)
-        a1, a2, a3 = self._a
+        a1, a2, a3 = p.inertia_ratios
         orr = self._omega_r
         S = G.lam_phi * (phi - phi_d) + phid
-        U2 = p.Ix * (-G.lam_phi * phid - a1 * thd * psid - G.eps_phi * sw(S, 3) - G.k_phi * S) \
+        U2 = p.Ix * (-G.lam_phi * phid - a1 * thd * psid - G.eps_phi * sw(S * w[3]) - G.k_phi * S) \
             - p.Jr * thd * orr
         S = G.lam_theta * (th - theta_d) + thd
-        U3 = p.Iy * (-G.lam_theta * thd - a2 * phid * psid - G.eps_theta * sw(S, 4) - G.k_theta * S) \
+        U3 = p.Iy * (-G.lam_theta * thd - a2 * phid * psid - G.eps_theta * sw(S * w[4]) - G.k_theta * S) \
             + p.Jr * phid * orr
-        epsi = (psi - rpsi[0] + math.pi) % TWO_PI - math.pi
+        epsi = wrap_angle(psi - rpsi[0])
         edpsi = psid - rpsi[1]
         S = G.lam_psi * epsi + edpsi
-        U4 = p.Iz * (rpsi[2] - G.lam_psi * edpsi - a3 * phid * thd - G.eps_psi * sw(S, 5) - G.k_psi * S)
+        U4 = p.Iz * (rpsi[2] - G.lam_psi * edpsi - a3 * phid * thd - G.eps_psi * sw(S * w[5]) - G.k_psi * S)
         self._omega_r = p.rotor_speed_sum(U1, U2, U3, U4)
         return np.array((U1, U2, U3, U4))
 
@@ -212,7 +201,9 @@ class MSMCController(SMCController):
     name = "msmc"
     label = "MSMC"
     gains_class = MSMCGains
+    _switch = staticmethod(sat)
 
-    def _widths(self):
+    def _scales(self) -> tuple[float, ...]:
+        """1 / width_q per axis: sat(S_q / width_q)."""
         G = self.gains
         return tuple(1.0 / getattr(G, f"width_{a}") for a in _AXES)

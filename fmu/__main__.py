@@ -16,7 +16,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "build":
-        print(builder.build_fmu(args.out))
+        try:
+            print(builder.build_fmu(args.out))
+        except builder.BuildError as exc:
+            print(f"python -m fmu build: {exc}", file=sys.stderr)
+            return 2
     else:
         sys.stdout.write(builder.markdown_table())
     return 0

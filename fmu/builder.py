@@ -370,21 +370,29 @@ def _accessor(c_type: str, function: str, rows: Sequence[Variable]) -> list[str]
 # --------------------------------------------------------------- compile
 
 
+class BuildError(RuntimeError):
+    """The FMU could not be built (no C compiler, a compile error, an unusable output directory)."""
+
+
 def compile_binary(source_dir: Path, output: Path,
                    extra_flags: Sequence[str] = ()) -> str:
     """Compile the C sources in source_dir into the shared library output.
 
     Returns the compiler's diagnostics (empty when clean); raises
-    RuntimeError if compilation fails.
+    BuildError if there is no compiler or compilation fails.
     """
     compiler = shlex.split(os.environ.get("CC", "cc"))  # e.g. CC="gcc -fsanitize=address"
     command = [*compiler, *COMPILER_FLAGS, *extra_flags, f"-I{source_dir}",
                f"-I{fmi_include_dir()}", *(str(source_dir / name) for name in C_SOURCES),
                "-o", str(output), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True)
+    try:
+        result = subprocess.run(command, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"no C compiler: {compiler[0]!r} is not on PATH; install one (gcc or clang) "
+                         "or name it in the CC environment variable") from None
     diagnostics = result.stdout + result.stderr
     if result.returncode != 0:
-        raise RuntimeError(f"compilation failed: {' '.join(command)}\n{diagnostics}")
+        raise BuildError(f"compilation failed: {' '.join(command)}\n{diagnostics}")
     return diagnostics
 
 
@@ -415,7 +423,10 @@ def build_fmu(out_dir: "str | os.PathLike[str]" = "build") -> Path:
     reader never sees a half-written FMU.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BuildError(f"cannot use {str(out_dir)!r} as the output directory: {exc.strerror}") from None
     fmu_path = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with tempfile.TemporaryDirectory(prefix="quadrotor-fmu-") as tmp:
         root = Path(tmp) / "fmu"

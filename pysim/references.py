@@ -75,10 +75,14 @@ class Step(Reference):
     Before ``t_step`` the reference is ``initial`` (x, y, z, psi); from then on
     ``initial + (x, y, z, psi)``. All derivatives are zero (a true step).
 
+    The defaults are the paper's step test, all four outputs at once (1 m, 1 m,
+    1 m, 0.5 rad): ``Step(x=1.0)`` still steps y, z and psi; give 0 for the
+    outputs that should stay, e.g. ``Step(x=1.0, y=0, z=0, psi=0)``.
+
     Examples
     --------
-    >>> Step(x=1.0)(0.5)[0, 0]
-    1.0
+    >>> Step(x=1.0, y=0.0, z=0.0, psi=0.0)(0.5)[:, 0]
+    array([1., 0., 0., 0.])
     """
 
     x: float = 1.0

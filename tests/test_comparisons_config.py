@@ -36,6 +36,23 @@ def test_paper_study_loads_with_everything_it_needs():
     assert {job.plant["saturate"] for job in jobs} == {False, True}
 
 
+def test_names_shared_with_the_controllers_package_agree():
+    """config and paper keep their own copies (they load without the controllers); they must not drift."""
+    import dataclasses
+    import controllers
+    assert config.CONTROLLER_NAMES == controllers.NAMES
+    assert config.STATE_NAMES == controllers.STATE_NAMES
+    assert config.MODEL_FIELDS == tuple(f.name for f in dataclasses.fields(controllers.QuadrotorParams))
+    assert paper.LABELS == controllers.LABELS
+    assert set(k for k in config.fmu_parameters() if k.endswith("_0")) == set()
+
+
+def test_unknown_variant_lists_the_variants():
+    study = config.load(config.PAPER_TOML)
+    with pytest.raises(KeyError, match="unknown variant 'wet'; allowed: ideal, saturated"):
+        study.variant("wet")
+
+
 def test_paper_values_match_the_transcription():
     shared = Path("/work/shared/paper/step-tables-7-10.csv")
     if not shared.is_file():
@@ -94,7 +111,7 @@ BAD = [
     ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'spiral' }",
      ["scenarios.s.reference.kind", "'spiral'", "helix", "figure_eight"]),
     ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'helix', radius = -2.0 }",
-     ["scenarios.s.reference", "radius", "-2.0"]),
+     ["scenarios.s.reference", "radius", "-2.0", "> 0"]),
     ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'helix', raduis = 1.0 }",
      ["scenarios.s.reference", "raduis", "radius"]),
     ("[plant]\nmass = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
@@ -102,13 +119,21 @@ BAD = [
     ("[variants.sat]\nplant = { saturate = 'yes' }\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
      ["variants.sat.plant.saturate", "'yes'", "true or false"]),
     ("[plant]\nm = -0.5\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
-     ["plant.m", "-0.5"]),
+     ["plant.m", "-0.5", "> 0"]),
     ("[gains.pid]\nkp_q = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
      ["gains.pid.kp_q", "unknown gain", "kp_z"]),
     ("[gains.pid]\nkp_z = -1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
      ["pid", "kp_z", "-1.0", ">= 0"]),
     ("[gains.lqr]\nq = [1.0, 2.0]\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
      ["gains.lqr.q", "12 numbers"]),
+    ("[gains.lqr]\nq = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.lqr.q = 1.0", "must be a list of 12 numbers"]),
+    ("[gains.lqr]\nfeedforward = 1\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.lqr.feedforward", "1", "true or false"]),
+    ("[gains.pid]\nmax_tilt = 2.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["gains.pid", "max_tilt", "2.0", "(0, 1.571) rad"]),
+    ("[model]\nIx = 0.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["model.Ix", "0.0", "> 0"]),
     ("[gains.dqn]\nk = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
      ["gains.dqn", "unknown key", "fbl_pp"]),
     ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\ninitial_state = { height = 1.0 }",

@@ -275,4 +275,7 @@ def test_an_exception_in_one_run_does_not_lose_the_others(tmp_path):
     assert all(by[c].status == "ok" for c in LABELS if c != "smc")
     runs = {r["controller"]: r for r in _csv_rows(tmp_path / "out" / "runs.csv")}
     assert runs["smc"]["status"] == "error" and "deliberate failure" in runs["smc"]["message"]
-    assert "error" in (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "error" in md
+    # the summary names the failed run, its status and the exception
+    assert "SMC on step (nominal): error – ZeroDivisionError: deliberate failure" in md

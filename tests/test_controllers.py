@@ -75,16 +75,43 @@ def test_make_overrides_params_and_rejects_bad_values():
         controllers.make("fbl_pp", poles_xy=(-1.0, -2.0, 3.0, -4.0))
     with pytest.raises(ValueError, match="poles_z"):
         controllers.make("fbl_pp", poles_z=(-1.0, -1.0, -2.0, -3.0))
-    with pytest.raises(ValueError, match="q"):
+    with pytest.raises(ValueError, match=r"LQRGains\.q = .*must hold 12 numbers, not 11"):
         controllers.make("lqr", q=(1.0,) * 11)
     with pytest.raises(ValueError, match="width_phi"):
         controllers.make("msmc", width_phi=0.0)
     with pytest.raises(ValueError, match="width_phi"):      # smc has no boundary layer
         controllers.make("smc", width_phi=0.1)
-    with pytest.raises(ValueError, match="A"):               # A, B are for the LQR only
+    with pytest.raises(ValueError, match=r"unknown gain\(s\) \['A'\] for PIDGains"):   # A, B: LQR only
         controllers.make("pid", A=np.zeros((12, 12)))
     with pytest.raises(ValueError, match="unknown quadrotor parameter"):
         controllers.make("pid", {"mass": 1.0})
+
+
+@pytest.mark.parametrize("name,field,value", [
+    ("pid", "max_tilt", 2.0), ("pid", "max_tilt", True), ("smc", "max_tilt", 0.0), ("msmc", "max_tilt", float("nan")),
+    ("fbl_pp", "tilt_limit", math.pi / 2), ("fbl_lqr", "tilt_limit", -0.1),
+])
+def test_angle_gains_must_lie_between_0_and_90_degrees(name, field, value):
+    with pytest.raises(ValueError, match=rf"\.{field} = .* rad: must be a number in \(0, 1\.571\) rad"):
+        controllers.make(name, **{field: value})
+    assert getattr(controllers.make(name, **{field: 0.5}).gains, field) == 0.5
+
+
+@pytest.mark.parametrize("name,field", [("lqr", "feedforward"), ("lqr", "yaw_frame"), ("fbl_pp", "gyro"),
+                                        ("fbl_lqr", "gyro")])
+def test_flags_must_be_true_or_false(name, field):
+    with pytest.raises(ValueError, match=rf"\.{field} = 1: must be True or False"):
+        controllers.make(name, **{field: 1})
+
+
+def test_params_reject_booleans_and_non_positive_values():
+    with pytest.raises(ValueError, match=r"QuadrotorParams\.m = True: must be a finite number > 0"):
+        QuadrotorParams(m=True)
+    with pytest.raises(ValueError, match=r"QuadrotorParams\.Jr = -1\.0: must be a finite number >= 0"):
+        QuadrotorParams(Jr=-1.0)
+    assert QuadrotorParams(Jr=0.0).Jr == 0.0
+    a1, a2, a3 = QuadrotorParams(Ix=1.0, Iy=2.0, Iz=4.0).inertia_ratios
+    assert (a1, a2, a3) == ((2.0 - 4.0) / 1.0, (4.0 - 1.0) / 2.0, (1.0 - 2.0) / 4.0)
 
 
 @pytest.mark.parametrize("name", ["pid", "lqr", "fbl_pp", "fbl_lqr", "smc", "msmc"])
@@ -152,6 +179,60 @@ def test_lqr_uses_given_matrices_and_checks_them():
         controllers.make("lqr", A=np.zeros((12, 14)), B=B)
     with pytest.raises(ValueError, match="both"):
         controllers.LQRController(A=A)
+
+
+def test_lqr_feedforward_attitude_targets_are_consistent_with_their_rates():
+    """With feedforward, X_d holds phi_d, theta_d and their time derivatives along the
+    reference (jerk) and the measured heading rotation (psi_dot)."""
+    c = controllers.make("lqr", feedforward=True)
+    a0, j, psi0, psid = np.array([0.8, -0.5]), np.array([0.3, 0.7]), 0.4, 1.3
+
+    def targets(t):
+        ref = np.zeros((4, 5))
+        ref[:2, 2] = a0 + j * t
+        ref[:2, 3] = j
+        state = np.zeros(12)
+        state[4], state[5] = psi0 + psid * t, psid
+        c.control(t, state, ref)
+        return c._xd[:4].copy()
+
+    h = 1e-6
+    now, ahead, behind = targets(0.0), targets(h), targets(-h)
+    rates = (ahead - behind) / (2 * h)
+    np.testing.assert_allclose([now[1], now[3]], [rates[0], rates[2]], rtol=1e-6, atol=1e-9)
+    # the targets themselves: the hover linearisation at heading psi (x_ddot = g theta along the nose)
+    cs, sn = math.cos(psi0), math.sin(psi0)
+    np.testing.assert_allclose([now[0], now[2]], [(a0[0] * sn - a0[1] * cs) / P.g, (a0[0] * cs + a0[1] * sn) / P.g])
+
+
+def test_pid_integrates_only_inside_the_zone_and_clamps():
+    """Conditional integration: an altitude error of 0.1 m (< i_zone) winds the integral up to
+    i_limit and no further; 0.2 m (> i_zone) does not integrate at all."""
+    G = controllers.PIDGains()
+    for error, integral in ((0.1, G.i_limit), (0.2, 0.0)):
+        c = controllers.make("pid")
+        c.reset(dt=0.1)
+        ref = np.zeros((4, 5))
+        ref[2, 0] = error
+        for k in range(200):                     # 20 s: 0.1 m x 20 s = 2 m s > i_limit
+            U = c.control(0.1 * k, np.zeros(12), ref)
+        assert U[0] == pytest.approx(P.m * (P.g + G.kp_z * error + G.ki_z * integral), rel=1e-12)
+
+
+def test_msmc_is_linear_inside_the_boundary_layer_and_smc_switches():
+    """Roll channel at phi = 0.01 rad, phi_d = 0: S = lam e; SMC adds -eps sgn(S), MSMC -eps S/width."""
+    state = np.zeros(12)
+    state[0] = 0.01
+    ref = np.zeros((4, 5))
+    out = {}
+    for name in ("smc", "msmc"):
+        c = controllers.make(name)
+        c.reset(dt=1e-3)
+        out[name] = c.control(0.0, state, ref)[1]
+    G = controllers.MSMCGains()
+    S = G.lam_phi * 0.01
+    assert out["smc"] == pytest.approx(P.Ix * (-G.eps_phi * 1.0 - G.k_phi * S), rel=1e-12)
+    assert out["msmc"] == pytest.approx(P.Ix * (-G.eps_phi * S / G.width_phi - G.k_phi * S), rel=1e-12)
 
 
 def test_exact_inversion_gives_the_desired_acceleration():
@@ -245,10 +326,16 @@ def test_fbl_pole_placement_and_lqr_chain_gains():
     c = controllers.make("fbl_pp")
     A = np.eye(4, k=1)
     B = np.array([[0.0], [0], [0], [1]])
-    poles = np.sort(np.linalg.eigvals(A - B @ c.K_x[None, :]).real)
-    np.testing.assert_allclose(poles, np.sort(c.gains.poles_xy), rtol=1e-8)
+    for K, wanted in ((c.K_x, c.gains.poles_xy), (c.K_y, c.gains.poles_xy), (c.K_z, c.gains.poles_z)):
+        poles = np.sort(np.linalg.eigvals(A - B @ K[None, :]).real)
+        np.testing.assert_allclose(poles, np.sort(wanted), rtol=1e-8)
+    A2, B2 = np.eye(2, k=1), np.array([[0.0], [1.0]])
+    poles = np.sort(np.linalg.eigvals(A2 - B2 @ c.K_psi[None, :]).real)
+    np.testing.assert_allclose(poles, np.sort(c.gains.poles_psi), rtol=1e-8)
     c2 = controllers.make("fbl_lqr")
-    assert np.all(np.linalg.eigvals(A - B @ c2.K_z[None, :]).real < 0)
+    for K in (c2.K_x, c2.K_y, c2.K_z):
+        assert np.all(np.linalg.eigvals(A - B @ K[None, :]).real < 0)
+    assert np.all(np.linalg.eigvals(A2 - B2 @ c2.K_psi[None, :]).real < 0)
 
 
 @pytest.mark.parametrize("name", ["fbl_pp", "fbl_lqr"])
@@ -299,3 +386,10 @@ def _us_per_call(c, calls=3000):
 def test_pid_control_is_fast():
     """The PID loop must allow 20,000 closed-loop steps/s: control() well under 30 us."""
     assert _us_per_call(controllers.make("pid")) < 30.0
+
+
+@pytest.mark.parametrize("name", ["lqr", "fbl_pp", "fbl_lqr", "smc", "msmc"])
+def test_every_control_call_stays_cheap(name):
+    """control() runs 1000 times per simulated second: no per-call design work (a few us
+    measured; the bound leaves room for a loaded machine)."""
+    assert _us_per_call(controllers.make(name)) < 100.0

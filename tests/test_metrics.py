@@ -126,3 +126,53 @@ def test_control_effort_and_chattering():
     assert M.control_effort(cols, plant) == pytest.approx(4.0, rel=1e-12)
     # U2 flips by 0.46 N m every sample: 2 N per sample, 2000 samples / 2 s.
     assert M.chattering(cols, plant) == pytest.approx(2.0 * (n - 1) / 2.0, rel=1e-12)
+
+
+def test_limited_time_weights_each_sample_by_the_interval_it_holds():
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    n = t.size
+    cols = {"time": t}
+    for i in range(1, 5):
+        cols[f"U{i}"] = np.full(n, 1.0)
+        cols[f"U{i}_applied"] = np.full(n, 1.0)
+    assert M.limited_time_pct(cols) == 0.0
+    cols["U3_applied"] = np.where(t < 0.5 - DT / 2, 0.8, 1.0)      # clipped over [0, 0.5) s
+    assert M.limited_time_pct(cols) == pytest.approx(25.0, abs=1e-9)
+    cols["U3_applied"] = np.full(n, 1.0 + 1e-12)                    # round-off is not a limit
+    assert M.limited_time_pct(cols) == 0.0
+
+
+def test_bad_step_inputs_say_what_is_allowed():
+    t = np.arange(0.0, 1.0 + DT / 2, DT)
+    with pytest.raises(ValueError, match=r"no step: y_final = 0\.0, y_initial = 0\.0; .*y_final != y_initial"):
+        M.step_metrics(t, t * 0, y_final=0.0)
+    with pytest.raises(ValueError, match=r"1-D of the same length.*\(1001,\) and \(3,\)"):
+        M.step_metrics(t, np.zeros(3), y_final=1.0)
+    with pytest.raises(ValueError, match=r"fewer than 2 samples at or after the step time 5\.0 s"):
+        M.step_metrics(t, t, y_final=1.0, t_step=5.0)
+    # the cross-check helper refuses the same inputs instead of handing step_info nonsense
+    with pytest.raises(ValueError, match="fewer than 2 samples"):
+        M.step_info_control(t, t, y_final=1.0, t_step=5.0)
+
+
+def test_run_metrics_rows_step_and_tracking():
+    """A step run gives step metrics on the stepping axes only; a tracking run, errors per axis and norm."""
+    t = np.arange(0.0, 6.0 + DT / 2, DT)
+    n = t.size
+    plant = {"m": 0.65, "g": 9.81, "l": 0.23, "b": 3.13e-5, "d": 7.5e-7}
+    cols = {"time": t, "x": first_order(t), "x_ref": np.ones(n)}
+    for axis in ("y", "z", "psi"):
+        cols[axis] = np.zeros(n)
+        cols[f"{axis}_ref"] = np.zeros(n)
+    for i in range(1, 5):
+        cols[f"U{i}"] = cols[f"U{i}_applied"] = np.full(n, plant["m"] * plant["g"] if i == 1 else 0.0)
+    rows = {r.axis: r for r in M.run_metrics(cols, stepping=("x",), plant=plant)}
+    assert list(rows) == list(M.AXES)
+    assert rows["x"].get("rise_time_s") == pytest.approx(0.5 * math.log(9.0), abs=1e-6)
+    assert math.isnan(rows["y"].get("rise_time_s")) and math.isnan(rows["x"].get("rms_error"))
+    assert rows["z"].get("control_effort_N2s") == 0.0 and rows["z"].get("limited_time_pct") == 0.0
+    rows = {r.axis: r for r in M.run_metrics(cols, stepping=None, plant=plant,
+                                             settings=M.MetricSettings(transient=5.0))}
+    assert list(rows) == list(M.AXES) + ["position"]
+    assert rows["position"].get("peak_error") == pytest.approx(math.exp(-5.0 / 0.5), rel=1e-9)
+    assert math.isnan(rows["x"].get("settling_time_s"))
