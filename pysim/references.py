@@ -9,8 +9,8 @@ Examples
 --------
 >>> import numpy as np
 >>> ref = Helix(radius=1.0, omega=0.5)
->>> ref.sample(np.array([0.0]))[0, 0, :2]      # x and x_dot at t = 0
-array([1. , 0. ])
+>>> ref.sample(np.array([0.0]))[0, 1, :2]      # y and y_dot at t = 0 [m, m/s]
+array([0. , 0.5])
 """
 from __future__ import annotations
 
