@@ -98,7 +98,8 @@ def step_overlay(axis: str, runs: list[dict], reference: dict | None, band: floa
     """Step response of one axis for every controller (the paper's Figures 13-16).
 
     ``runs``: dicts with ``name``, ``label``, ``status``, ``diverged_at`` and
-    ``time``, ``y`` (SI). ``reference``: ``time``, ``y`` of the commanded value.
+    ``time``, ``y`` (SI). ``reference``: ``time``, ``y`` of the commanded value and
+    ``y_initial``, the output at the step (SI; default the reference's first value).
     The shaded band is +-``band`` of the step around the commanded final value;
     ``t_max`` [s] limits the time axis (default: the whole run).
     """

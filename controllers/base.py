@@ -11,6 +11,9 @@ A controller maps (time, state, reference) to the plant inputs U = (U1, U2, U3, 
 - returns ``U``: shape (4,), ``U1`` total thrust [N], ``U2, U3, U4`` roll, pitch
   and yaw torques [N m].
 
+``state`` and ``reference`` are views into the engine's logs: a controller reads
+them and must not write to them (copy first, e.g. ``state - x_d``, to work on them).
+
 ``reset()`` clears every internal state (integrators, filters, dynamic extensions)
 so the same object can run a new simulation. The engine calls ``control`` once per
 communication step and holds U constant over the step (zero-order hold); ``dt`` is

@@ -140,6 +140,15 @@ def decoupling(params: QuadrotorParams, state, zeta: float, xi: float, omega_r: 
         [m/s^4, m/s^4, m/s^4, rad/s^2].
     D : ndarray, shape (4, 4)
         Columns u1_bar [N/s^2], U2, U3, U4 [N m].
+
+    Examples
+    --------
+    >>> p = QuadrotorParams()
+    >>> b, D = decoupling(p, np.zeros(12), p.hover_thrust, 0.0)
+    >>> b.tolist()                                          # no drift at hover
+    [0.0, 0.0, 0.0, 0.0]
+    >>> bool(np.isclose(np.linalg.det(D), p.hover_thrust ** 2 / (p.m ** 3 * p.Ix * p.Iy * p.Iz)))
+    True
     """
     p = params
     s = [float(v) for v in state]
@@ -163,7 +172,11 @@ def output_derivatives(params: QuadrotorParams, state, zeta: float, xi: float) -
     """Outputs and their derivatives from the state: shape (4, 4), rows x, y, z, psi.
 
     Row k holds (y, y', y'', y''') for x, y, z (from the model, with thrust zeta [N]
-    and its rate xi [N/s]); psi's row holds (psi, psi_dot, nan, nan).
+    and its rate xi [N/s]; m, m/s, m/s^2, m/s^3); psi's row holds (psi, psi_dot, nan, nan).
+
+    >>> p = QuadrotorParams()
+    >>> output_derivatives(p, np.zeros(12), p.hover_thrust, 0.0)[2].tolist()   # z row at hover
+    [0.0, 0.0, 0.0, 0.0]
     """
     p = params
     s = [float(v) for v in state]
@@ -330,7 +343,9 @@ class FBLPPController(FeedbackLinearizingController):
     Parameters
     ----------
     params : QuadrotorParams, optional
+        Plant parameters the controller is designed for (default OS4).
     gains : FBLPPGains, optional
+        Gains (default :class:`FBLPPGains`()).
     """
 
     name = "fbl_pp"
@@ -395,7 +410,9 @@ class FBLLQRController(FeedbackLinearizingController):
     Parameters
     ----------
     params : QuadrotorParams, optional
+        Plant parameters the controller is designed for (default OS4).
     gains : FBLLQRGains, optional
+        Gains (default :class:`FBLLQRGains`()).
     """
 
     name = "fbl_lqr"

@@ -125,7 +125,9 @@ class SMCController(Controller):
     Parameters
     ----------
     params : QuadrotorParams, optional
+        Plant parameters the controller is designed for (default OS4).
     gains : SMCGains, optional
+        Gains (default :class:`SMCGains`()).
     """
 
     name = "smc"
@@ -195,7 +197,9 @@ class MSMCController(SMCController):
     Parameters
     ----------
     params : QuadrotorParams, optional
+        Plant parameters the controller is designed for (default OS4).
     gains : MSMCGains, optional
+        Gains (default :class:`MSMCGains`()).
     """
 
     name = "msmc"
