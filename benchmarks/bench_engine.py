@@ -1,11 +1,13 @@
-"""Benchmark of the closed-loop engine: steps per second and overhead per step.
+"""Benchmark of the closed-loop engine: its own overhead per step, and the PID loop.
 
 Prints, for a 1 ms communication step:
 - the bare engine with a controller that returns a constant U (set inputs,
-  doStep, get outputs, logging, divergence checks): microseconds per step;
-- the same loop with each of the six controllers: steps per second.
+  doStep, get outputs, logging, divergence checks): microseconds per step,
+  against the 10 us target;
+- the PID closed loop: steps per second, against the 20,000 steps/s target.
+(Every controller's closed-loop rate: benchmarks/bench_controllers.py.)
 
-Run: python benchmarks/bench_engine.py [--seconds 10]
+Run: python benchmarks/bench_engine.py [--seconds 10] [--repeats 5]
 """
 from __future__ import annotations
 
@@ -17,8 +19,12 @@ import numpy as np
 import controllers
 import pysim
 
+ENGINE_TARGET_US = 10.0
+PID_TARGET_STEPS_PER_S = 20_000
+
 
 class ConstantHover:
+    """Returns the hover input at every step: what is left is the engine's own cost."""
     name = "constant"
 
     def __init__(self):
@@ -31,30 +37,35 @@ class ConstantHover:
         return self.u
 
 
-def steps_per_second(controller, scenario, repeats=3):
+def best_seconds(make_controller, scenario, repeats):
     best = float("inf")
     for _ in range(repeats):
+        controller = make_controller()
         start = time.perf_counter()
         result = pysim.simulate(controller, scenario)
         best = min(best, time.perf_counter() - start)
-    if result.status != "ok":
-        raise RuntimeError(f"{getattr(controller, 'name', controller)} did not finish: {result.reason}")
-    return scenario.steps / best
+        if result.status != "ok":
+            raise RuntimeError(f"{controller.name} did not finish {scenario.name}: {result.reason}")
+    return best
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated time per run [s]")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the best counts)")
     args = parser.parse_args()
-    scenario = pysim.Scenario("step", pysim.Step(), duration=args.seconds, control_step=1e-3)
-    pysim.simulate(ConstantHover(), scenario)  # load and warm up
+    hover = pysim.Scenario("hover", pysim.Step(0, 0, 0, 0), duration=args.seconds)
+    step = pysim.Scenario("step", pysim.Step(), duration=args.seconds)
+    pysim.simulate(ConstantHover(), hover)  # load the FMU and warm up
 
-    rate = steps_per_second(ConstantHover(), pysim.Scenario("hover", pysim.Step(0, 0, 0, 0), args.seconds))
-    print(f"engine alone (constant U): {rate:,.0f} steps/s = {1e6 / rate:.2f} us per step "
-          "(set inputs + doStep + get outputs + logging + checks)")
-    for name in controllers.NAMES:
-        rate = steps_per_second(controllers.make(name), scenario)
-        print(f"{name:8s} closed loop: {rate:,.0f} steps/s = {1e6 / rate:.1f} us per step")
+    us = 1e6 * best_seconds(ConstantHover, hover, args.repeats) / hover.steps
+    verdict = "meets" if us <= ENGINE_TARGET_US else "MISSES"
+    print(f"engine alone (constant U): {us:.2f} us per step (set inputs + doStep + get outputs + "
+          f"logging + checks); {verdict} the {ENGINE_TARGET_US:g} us target")
+    rate = step.steps / best_seconds(lambda: controllers.make("pid"), step, args.repeats)
+    verdict = "meets" if rate >= PID_TARGET_STEPS_PER_S else "MISSES"
+    print(f"PID closed loop: {rate:,.0f} steps/s ({1e6 / rate:.1f} us per step); "
+          f"{verdict} the {PID_TARGET_STEPS_PER_S:,} steps/s target")
 
 
 if __name__ == "__main__":

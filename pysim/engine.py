@@ -74,6 +74,11 @@ def simulate(controller, scenario: Scenario, fmu_path: str | Path | None = None,
     reference = scenario.reference.sample(times)
     disturbance = scenario.disturbance_samples(times)
     outputs = np.empty((n, fmu.outputs.size))
+    # The controller sees read-only views of the log and the reference: it cannot corrupt them.
+    states_seen = outputs[:, :12].view()
+    states_seen.flags.writeable = False
+    reference_seen = reference.view()
+    reference_seen.flags.writeable = False
     u_commanded = np.empty((n, 4))
 
     fmu.start(scenario.parameters, scenario.initial_state_vector(), disturbances=scenario.disturbance is not None)
@@ -95,7 +100,7 @@ def simulate(controller, scenario: Scenario, fmu_path: str | Path | None = None,
     for k in range(n):
         t = times[k]
         try:
-            u = control(t, outputs[k, :12], reference[k])
+            u = control(t, states_seen[k], reference_seen[k])
         except controller_errors as exc:
             status, reason, diverged_at = STATUS_DIVERGED, f"controller: {exc}", t
             n_states, n_commands = k + 1, k

@@ -248,6 +248,11 @@ def plant(fmu_path: str | Path | None = None) -> Plant:
     return _PLANTS[path]
 
 
+def _check_vector(name: str, value: np.ndarray, size: int) -> None:
+    if value.shape != (size,) or not np.all(np.isfinite(value)):
+        raise ValueError(f"linearize: {name} must be {size} finite numbers, got shape {value.shape}: {value!r}")
+
+
 def linearize(parameters: dict | None = None, fmu_path: str | Path | None = None,
               state: np.ndarray | None = None, inputs: np.ndarray | None = None,
               delta: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
@@ -282,6 +287,12 @@ def linearize(parameters: dict | None = None, fmu_path: str | Path | None = None
     file = _FmuFile(fmu_path if fmu_path is not None else default_fmu())
     try:
         file.check_parameters(parameters)
+        mass = parameters.get("m", file.variables["m"].start)
+        gravity = parameters.get("g", file.variables["g"].start)
+        x0 = np.zeros(12) if state is None else np.asarray(state, dtype=float)
+        u0 = np.array([float(mass) * float(gravity), 0, 0, 0]) if inputs is None else np.asarray(inputs, float)
+        _check_vector("state", x0, 12)
+        _check_vector("inputs", u0, 4)
         md = file.description
         log = _LogCapture()
         callbacks = _callbacks(log)
@@ -300,10 +311,6 @@ def linearize(parameters: dict | None = None, fmu_path: str | Path | None = None
             model.exitInitializationMode()
             model.newDiscreteStates()
             model.enterContinuousTimeMode()
-            mass = parameters.get("m", file.variables["m"].start)
-            gravity = parameters.get("g", file.variables["g"].start)
-            x0 = np.zeros(12) if state is None else np.asarray(state, dtype=float)
-            u0 = np.array([float(mass) * float(gravity), 0, 0, 0]) if inputs is None else np.asarray(inputs, float)
             input_vrs = [file.variable(n).valueReference for n in INPUT_NAMES]
             xbuf = np.zeros(12)
             dxbuf = np.zeros(12)

@@ -192,3 +192,22 @@ def test_plant_recovers_after_a_failed_step(fmu_path):
     blown = simulate(Constant([M * G, 1e200, 1e200, 1e200]), scenario, fmu_path=fmu_path)
     assert blown.status == "diverged" and "FMU error" in blown.reason and "finite" in blown.reason
     assert simulate(Constant(HOVER), scenario, fmu_path=fmu_path).status == "ok"
+
+
+def test_controller_cannot_write_into_the_log(fmu_path):
+    class Vandal(Constant):
+        def control(self, t, state, reference):
+            state[0] = 1.0   # must fail: the engine passes read-only views
+            return self.u
+    with pytest.raises(ValueError, match="read-only"):
+        simulate(Vandal(HOVER), Scenario("v", Step(), duration=0.01), fmu_path=fmu_path)
+
+
+def test_linearize_names_a_wrong_operating_point(fmu_path):
+    with pytest.raises(ValueError, match="state must be 12 finite numbers"):
+        pysim.linearize(fmu_path=fmu_path, state=np.zeros(3))
+    with pytest.raises(ValueError, match="inputs must be 4 finite numbers"):
+        pysim.linearize(fmu_path=fmu_path, inputs=[1.0, np.nan, 0, 0])
+    # An operating point away from hover: tilted by 0.1 rad, d x_ddot / d U1 = sin(theta) / m.
+    A, B = pysim.linearize(fmu_path=fmu_path, state=np.array([0, 0, 0.1] + [0] * 9))
+    assert B[9, 0] == pytest.approx(math.sin(0.1) / M, rel=1e-8)
