@@ -85,6 +85,22 @@ def step_value_text(outcome: RunOutcome | None, axis: str, column: str) -> str:
     return fmt(v)
 
 
+def one_line(text: str) -> str:
+    """A (possibly multi-line) message on one line, whole: whitespace runs become one space."""
+    return " ".join(text.split())
+
+
+def shorten(text: str, width: int) -> str:
+    """``text`` on one line, cut at a word boundary with "…" if longer than ``width`` characters."""
+    text = one_line(text)
+    if len(text) <= width:
+        return text
+    cut = text[: width - 1]
+    if " " in cut and not text[width - 1].isspace():
+        cut = cut[: cut.rindex(" ")]
+    return cut.rstrip(" ,;:") + "…"
+
+
 def worst_if_missing(v: float) -> float:
     return v if math.isfinite(v) else math.inf
 
@@ -298,22 +314,69 @@ def agreement_table(items: list[Agreement], title: str) -> Table:
 
 @dataclass
 class Verdict:
-    """A claim checked on one set of numbers: holds on ``hits`` of ``total`` cases."""
+    """A claim checked on one set of numbers: holds on ``hits`` of ``total`` cases.
+
+    ``unavailable``: why the claim cannot be checked, e.g. ``("LQR, FBL+LQR not run",
+    "PID diverged")``: runs it needs are missing, failed or diverged. Then the verdict is
+    "cannot be checked (...)" whatever ``hits`` says (a failed run is not evidence).
+    """
 
     hits: int
     total: int
     evidence: str
     instead: dict = field(default_factory=dict)   # case -> who it holds for instead (extreme claims)
+    unavailable: tuple = ()
 
     @property
-    def text(self) -> str:
-        if self.total == 0:
+    def kind(self) -> str:
+        """``holds``, ``partly``, ``does not hold`` or ``cannot be checked``."""
+        if self.unavailable or self.total == 0:
             return "cannot be checked"
         if self.hits == self.total:
             return "holds"
         if self.hits == 0:
             return "does not hold"
-        return f"partly ({self.hits} of {self.total})"
+        return "partly"
+
+    @property
+    def text(self) -> str:
+        kind = self.kind
+        if kind == "cannot be checked":
+            return f"cannot be checked ({'; '.join(self.unavailable)})" if self.unavailable else kind
+        if kind == "partly":
+            return f"partly ({self.hits} of {self.total})"
+        return kind
+
+    @property
+    def cell(self) -> str:
+        """Verdict and evidence, for a table cell or a terminal line."""
+        return f"{self.text}: {self.evidence}" if self.evidence else self.text
+
+
+ALL_CONTROLLERS = tuple(LABELS)
+"""Every controller of the paper: a claim about the best or worst of them needs all of them."""
+
+
+def unavailable_runs(results: "Results", variant: str, scenario: ScenarioSpec, needs,
+                     where: str = "") -> list[str]:
+    """Why the runs a claim needs are not usable: ``["LQR, FBL+LQR not run", "PID diverged"]``.
+
+    A run is unusable if the scenario does not include the controller (or it has no outcome),
+    if it diverged or if it failed with an error. ``where`` (e.g. `` on helix``) is appended.
+    """
+    groups: dict[str, list[str]] = {}
+    for c in needs:
+        o = results.get(variant, scenario.name, c) if c in scenario.controllers else None
+        if o is None:
+            why = "not run"
+        elif o.status == "diverged":
+            why = "diverged"
+        elif o.failed:
+            why = "failed with an error"
+        else:
+            continue
+        groups.setdefault(why, []).append(LABELS[c])
+    return [f"{', '.join(names)} {why}{where}" for why, names in groups.items()]
 
 
 @dataclass
@@ -325,6 +388,7 @@ class Claim:
     test: str
     paper: Verdict | None = None
     ours: dict = field(default_factory=dict)   # variant name -> Verdict
+    needs: tuple = ALL_CONTROLLERS              # the controllers whose runs the claim needs
 
 
 def _step_values(results: Results, variant: str, scenario: ScenarioSpec) -> dict:
@@ -350,11 +414,19 @@ def _unit(metric: str) -> str:
     return "%" if metric == "overshoot" else " s"
 
 
+def _not_in(values: dict, ctrls) -> tuple[str, ...]:
+    """``("LQR, FBL+LQR not run",)`` for the controllers of ``ctrls`` that have no values."""
+    present = {c for rows in values.values() for row in rows.values() for c in row}
+    missing = [LABELS[c] for c in ctrls if c not in present]
+    return (f"{', '.join(missing)} not run",) if missing else ()
+
+
 def _extreme_claim(values: dict, metric: str, ctrl: str, largest: bool) -> Verdict:
+    missing = _not_in(values, ALL_CONTROLLERS)
+    if missing:   # "the best of them all" needs them all
+        return Verdict(0, 0, "", unavailable=missing)
     hits, parts, instead = 0, [], {}
     for axis, row in values[metric].items():
-        if ctrl not in row:
-            continue
         filled = {c: worst_if_missing(v) for c, v in row.items()}
         target = (max if largest else min)(filled.values())
         ok = filled[ctrl] == target
@@ -369,11 +441,12 @@ def _extreme_claim(values: dict, metric: str, ctrl: str, largest: bool) -> Verdi
 
 
 def _threshold_claim(values: dict, metric: str, ctrls: tuple[str, ...], lo: float, hi: float) -> Verdict:
+    missing = _not_in(values, ctrls)
+    if missing:
+        return Verdict(0, 0, "", unavailable=missing)
     hits, total, parts = 0, 0, []
     for c in ctrls:
         for axis, row in values[metric].items():
-            if c not in row:
-                continue
             v = row[c]
             total += 1
             ok = math.isfinite(v) and lo < v <= hi
@@ -397,17 +470,18 @@ def step_claims(study: Study) -> list[tuple[Claim, callable]]:
         (Claim("S3", "However, it [FBL+LQR] has bad overshoot", "FBL+LQR has the largest overshoot, per axis"),
          lambda v: _extreme_claim(v, "overshoot", "fbl_lqr", largest=True)),
         (Claim("S4", "The PID, SMC, and MSMC … almost overshoot is neglected at all in all the cases",
-               f"overshoot ≤ {none:g} % for PID, SMC and MSMC on every axis"),
+               f"overshoot ≤ {none:g} % for PID, SMC and MSMC on every axis", needs=("pid", "smc", "msmc")),
          lambda v: _threshold_claim(v, "overshoot", ("pid", "smc", "msmc"), -math.inf, none)),
         (Claim("S5", "The LQR controller … suffered from a small overshoot",
-               f"LQR overshoot between {none:g} % and {small:g} %, per axis"),
+               f"LQR overshoot between {none:g} % and {small:g} %, per axis", needs=("lqr",)),
          lambda v: _threshold_claim(v, "overshoot", ("lqr",), none, small)),
         (Claim("S6", "The FBL with pole placement had the worst performance concerning … the rise",
                "FBL+PP has the longest rise time, per axis"),
          lambda v: _extreme_claim(v, "rise_time", "fbl_pp", largest=True)),
         (Claim("S7", "… and settling time", "FBL+PP has the longest settling time, per axis"),
          lambda v: _extreme_claim(v, "settling_time", "fbl_pp", largest=True)),
-        (Claim("S8", "… yet it [FBL+PP] had almost no overshoot", f"FBL+PP overshoot ≤ {none:g} % on every axis"),
+        (Claim("S8", "… yet it [FBL+PP] had almost no overshoot", f"FBL+PP overshoot ≤ {none:g} % on every axis",
+               needs=("fbl_pp",)),
          lambda v: _threshold_claim(v, "overshoot", ("fbl_pp",), -math.inf, none)),
     ]
 
@@ -420,21 +494,36 @@ def _mean_ranks_from(values: dict, ctrls: list[str]) -> dict[str, float]:
     return {c: float(np.mean([r[j] for r in rows])) for j, c in enumerate(ctrls)} if rows else {}
 
 
-def _conclusion_claim(values: dict, ctrls: list[str]) -> Verdict:
+def _controllers_of(values: dict) -> list[str]:
+    """The controllers that have values, in the paper's order."""
+    present = {c for rows in values.values() for row in rows.values() for c in row}
+    return [c for c in ALL_CONTROLLERS if c in present]
+
+
+def _conclusion_claim(values: dict) -> Verdict:
+    """S9: PID, LQR and FBL+LQR have the three best mean ranks (of all six controllers)."""
+    missing = _not_in(values, ALL_CONTROLLERS)
+    if missing:
+        return Verdict(0, 0, "", unavailable=missing)
+    ctrls = _controllers_of(values)
     mean = _mean_ranks_from(values, ctrls)
     if not mean:
         return Verdict(0, 0, "")
     order = sorted(ctrls, key=lambda c: mean[c])
-    top3 = set(order[:3])
-    want = {"pid", "lqr", "fbl_lqr"} & set(ctrls)
-    hits = len(top3 & want)
+    want = {"pid", "lqr", "fbl_lqr"}
+    hits = len(set(order[:3]) & want)
     text = ", ".join(f"{LABELS[c]} {mean[c]:.2f}" for c in order)
     return Verdict(hits, len(want), f"mean rank over all step metrics: {text}")
 
 
-def _fbl_pp_last(values: dict, ctrls: list[str]) -> Verdict:
+def _fbl_pp_last(values: dict) -> Verdict:
+    """S10: FBL+PP has the worst mean rank (of all six controllers)."""
+    missing = _not_in(values, ALL_CONTROLLERS)
+    if missing:
+        return Verdict(0, 0, "", unavailable=missing)
+    ctrls = _controllers_of(values)
     mean = _mean_ranks_from(values, ctrls)
-    if not mean or "fbl_pp" not in mean:
+    if not mean:
         return Verdict(0, 0, "")
     worst = max(ctrls, key=lambda c: mean[c])
     text = f"worst mean step rank: {LABELS[worst]} {mean[worst]:.2f}"
@@ -444,25 +533,29 @@ def _fbl_pp_last(values: dict, ctrls: list[str]) -> Verdict:
 
 
 def check_step_claims(results: Results) -> list[Claim]:
-    """Section 4.1 and the step part of section 5, on the paper's tables and on ours (first step scenario)."""
+    """Section 4.1 and the step part of section 5, on the paper's tables and on ours (first step scenario).
+
+    A claim whose runs (``Claim.needs``) did not run, diverged or failed reads "cannot be checked"
+    and says which; the paper's own tables always have all six controllers."""
     if not results.step_scenarios:
         return []
     sc = results.step_scenarios[0]
-    ctrls = list(sc.controllers)
     pairs = step_claims(results.study)
     pairs.append((Claim("S9", "The best results [step response] are obtained when employing the PID, LQR, and "
                               "FBL control approach using LQR", "PID, LQR and FBL+LQR have the three best mean "
                                                                 "ranks over all step metrics"),
-                  lambda v: _conclusion_claim(v, ctrls)))
+                  _conclusion_claim))
     pairs.append((Claim("S10", "… however FBL with pole placement was insufficient",
                         "FBL+PP has the worst mean rank over all step metrics"),
-                  lambda v: _fbl_pp_last(v, ctrls)))
-    paper = _paper_values(ctrls, step_axes(sc.reference))
+                  _fbl_pp_last))
+    paper = _paper_values(list(ALL_CONTROLLERS), step_axes(sc.reference))
     claims = []
     for claim, check in pairs:
         claim.paper = check(paper)
         for v in results.study.variants:
-            claim.ours[v.name] = check(_step_values(results, v.name, sc))
+            missing = unavailable_runs(results, v.name, sc, claim.needs)
+            claim.ours[v.name] = (Verdict(0, 0, "", unavailable=tuple(missing)) if missing
+                                  else check(_step_values(results, v.name, sc)))
         claims.append(claim)
     return claims
 
@@ -477,15 +570,19 @@ def check_tracking_claims(results: Results) -> list[Claim]:
         return worst_if_missing(results.value(variant, sc.name, c, "position", "rms_error"))
 
     def per_scenario(variant, needs, predicate, describe):
-        hits, total, parts = 0, 0, []
+        """Checked on every tracking scenario; if one lacks a usable run it needs, the claim
+        cannot be checked (the evidence still shows the scenarios that have them)."""
+        hits, total, parts, unavailable = 0, 0, [], []
         for sc in scen:
-            if not set(needs) <= set(sc.controllers):
+            missing = unavailable_runs(results, variant, sc, needs, where=f" on {sc.label}")
+            if missing:
+                unavailable += missing
                 continue
             total += 1
             ok = bool(predicate(variant, sc))
             hits += ok
             parts.append(f"{sc.label}: {describe(variant, sc)}")
-        return Verdict(hits, total, "; ".join(parts))
+        return Verdict(hits, total, "; ".join(parts), unavailable=tuple(unavailable))
 
     def standing(variant, sc, *ctrls):
         """E.g. 'FBL+LQR #2 (0.0027 m), MSMC #3 (0.0032 m); best SMC (0.0017 m)'."""
@@ -503,11 +600,11 @@ def check_tracking_claims(results: Results) -> list[Claim]:
     defs = [
         ("T1", "The FBL with LQR was the best controller among them all … the tracking was almost perfect",
          "FBL+LQR has the lowest RMS position error",
-         ("fbl_lqr",), lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1,
+         ALL_CONTROLLERS, lambda v, sc: rank_of(v, sc, "fbl_lqr") == 1,
          lambda v, sc: standing(v, sc, "fbl_lqr")),
         ("T2", "The performance of the LQR tracking was lower than that of the other controllers",
          "LQR has the highest RMS position error",
-         ("lqr",), lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers),
+         ALL_CONTROLLERS, lambda v, sc: rank_of(v, sc, "lqr") == len(sc.controllers),
          lambda v, sc: standing(v, sc, "lqr") + f" of {len(sc.controllers)}"),
         ("T3", "The FBL with pole placement was slightly better than the LQR",
          "FBL+PP has a lower RMS position error than LQR",
@@ -515,7 +612,7 @@ def check_tracking_claims(results: Results) -> list[Claim]:
          lambda v, sc: f"FBL+PP {fmt_sig(rms(v, sc, 'fbl_pp'))} m vs LQR {fmt_sig(rms(v, sc, 'lqr'))} m"),
         ("T4", "The SMC and the MSMC were also very good in tracking the trajectory",
          "SMC and MSMC both rank in the better half by RMS position error",
-         ("smc", "msmc"), lambda v, sc: max(rank_of(v, sc, "smc"), rank_of(v, sc, "msmc"))
+         ALL_CONTROLLERS, lambda v, sc: max(rank_of(v, sc, "smc"), rank_of(v, sc, "msmc"))
            <= len(sc.controllers) // 2,
          lambda v, sc: f"SMC #{rank_of(v, sc, 'smc')}, MSMC #{rank_of(v, sc, 'msmc')} of {len(sc.controllers)}"),
         ("T5", "… the SMC suffered from the chattering effect [removed by the MSMC]",
@@ -526,12 +623,12 @@ def check_tracking_claims(results: Results) -> list[Claim]:
         ("T6", "In the trajectory tracking section … the best results are obtained when employing the FBL "
                "control approach with LQR, and the modified SMC",
          "FBL+LQR and MSMC are the two lowest RMS position errors",
-         ("fbl_lqr", "msmc"), lambda v, sc: {rank_of(v, sc, "fbl_lqr"), rank_of(v, sc, "msmc")} == {1, 2},
+         ALL_CONTROLLERS, lambda v, sc: {rank_of(v, sc, "fbl_lqr"), rank_of(v, sc, "msmc")} == {1, 2},
          lambda v, sc: standing(v, sc, "fbl_lqr", "msmc")),
     ]
     claims = []
     for cid, quote, test, needs, predicate, describe in defs:
-        claim = Claim(cid, quote, test)
+        claim = Claim(cid, quote, test, needs=tuple(needs))
         for v in results.study.variants:
             claim.ours[v.name] = per_scenario(v.name, needs, predicate, describe)
         claims.append(claim)
@@ -550,10 +647,10 @@ def claims_table(claims: list[Claim], results: Results, with_paper: bool) -> Tab
     for c in claims:
         row = [c.id, f"“{c.quote}”", c.test]
         if with_paper:
-            row.append(f"{c.paper.text}: {c.paper.evidence}" if c.paper else "–")
+            row.append(c.paper.cell if c.paper else "–")
         for v in results.study.variants:
             verdict = c.ours.get(v.name)
-            row.append(f"{verdict.text}: {verdict.evidence}" if verdict else "–")
+            row.append(verdict.cell if verdict else "–")
         rows.append(row)
     return Table(title="The paper's claims, checked", header=header, rows=rows)
 
@@ -566,8 +663,7 @@ def _verdict_counts(claims: list[Claim], variant: str) -> dict[str, int]:
         v = c.ours.get(variant)
         if v is None:
             continue
-        key = v.text if not v.text.startswith("partly") else "partly"
-        counts[key] += 1
+        counts[v.kind] += 1
     return counts
 
 
@@ -598,7 +694,7 @@ def discussion(results: Results, claims: list[Claim],
     failed = [o for o in results.outcomes if o.failed]
     if failed:
         items = "; ".join(f"{LABELS[o.controller]} on {o.scenario} ({study.variant(o.variant).label}): "
-                          f"{o.status_text()}" + (f" – {o.message.splitlines()[0][:160]}" if o.message else "")
+                          f"{o.status_text()}" + (f" – {one_line(o.message)}" if o.message else "")
                           for o in failed)
         paras.append(f"{len(failed)} of {len(results.outcomes)} runs did not finish normally: {items}. "
                      "They are marked in every table and figure and count as worst in the rankings.")
@@ -611,15 +707,22 @@ def discussion(results: Results, claims: list[Claim],
         total = sum(c.values())
         if not total:
             continue
-        held = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "holds"]
-        missed = [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].text == "does not hold"]
-        paras.append(_cap(
-            f"{v.label}: of the paper's {total} checked claims, {c['holds']} hold, {c['partly']} hold partly "
-            f"and {c['does not hold']} do not hold with our numbers"
-            + (f" (holding: {', '.join(held)}" if held else " (none holds fully")
-            + (f"; not holding: {', '.join(missed)})." if missed else ").")))
+        ids = {kind: [x.id for x in claims if x.ours.get(v.name) and x.ours[v.name].kind == kind]
+               for kind in ("holds", "does not hold", "cannot be checked")}
+        checked = total - c["cannot be checked"]
+        if checked:
+            text = (f"{v.label}: of the paper's {total} claims, {checked} could be checked: {c['holds']} hold, "
+                    f"{c['partly']} hold partly and {c['does not hold']} do not hold with our numbers"
+                    + (f" (holding: {', '.join(ids['holds'])}" if ids["holds"] else " (none holds fully")
+                    + (f"; not holding: {', '.join(ids['does not hold'])})" if ids["does not hold"] else ")"))
+        else:
+            text = f"{v.label}: none of the paper's {total} claims could be checked"
+        if ids["cannot be checked"]:
+            text += (f"{'; ' if checked else ': '}{', '.join(ids['cannot be checked'])} cannot be checked because "
+                     "runs they need are missing, diverged or failed (see the claims table)")
+        paras.append(_cap(text + "."))
     paper_checked = [c for c in claims if c.paper is not None]
-    weak = [c for c in paper_checked if c.paper.text != "holds"]
+    weak = [c for c in paper_checked if c.paper.kind != "holds"]
     if paper_checked:
         paras.append(("The paper's own Tables 7-10 do not fully support its claims "
                       + ", ".join(f"{c.id} ({c.paper.text})" for c in weak)
@@ -631,7 +734,7 @@ def discussion(results: Results, claims: list[Claim],
     instead = []
     for c in claims:
         verdict = c.ours.get(base.name)
-        if verdict is not None and verdict.instead and verdict.text != "holds":
+        if verdict is not None and verdict.instead and verdict.kind != "holds":
             instead.append(f"{c.id} ({c.test}): instead {_instead_text(verdict.instead)}")
     if instead:
         paras.append(_cap(f"{base.label}, where a claim about the fastest, slowest or largest fails, the "

@@ -75,16 +75,47 @@ def main(argv: list[str] | None = None) -> int:
 
     from .report import run_study, summary_text
     out = args.out if args.out is not None else Path("reports") / study.name
+    problem = _unusable_output(out)
+    if problem:
+        print(f"error: --out {out}: {problem}", file=sys.stderr)
+        return 2
     echo = None if args.quiet else (lambda line: print(line, flush=True))
     if echo:
         echo(f"{study.title}: {len(study.jobs())} runs, output in {out}/")
-    report = run_study(study, out, jobs=args.jobs, echo=echo)
-    if not args.quiet:
+    try:
+        report = run_study(study, out, jobs=args.jobs, echo=echo)
+    except OSError as exc:   # the directory became unusable while writing (disk full, removed, ...)
+        where = exc.filename or out
+        print(f"error: --out {out}: cannot write {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    outcomes = report.results.outcomes
+    errors = [o for o in outcomes if o.status == "error"]
+    if args.quiet:
+        diverged = sum(o.status == "diverged" for o in outcomes)
+        print(f"Report: {report.paths['html']} and {report.paths['markdown']} ({len(outcomes)} runs"
+              + (f", {diverged} diverged" if diverged else "")
+              + (f", {len(errors)} failed with an error" if errors else "") + ")")
+    else:
         print()
         print(summary_text(report))
-    errors = [o for o in report.results.outcomes if o.status == "error"]
     if errors:
         print(f"warning: {len(errors)} run(s) failed with an error (see runs.csv): "
               + ", ".join(o.key for o in errors), file=sys.stderr)
+        first = errors[0]
+        if first.message:
+            print(f"  first error ({first.key}): {' '.join(first.message.split())}", file=sys.stderr)
         return 1
     return 0
+
+
+def _unusable_output(out: Path) -> str:
+    """Why the report cannot be written into ``out`` ("" if it can); creates the directory."""
+    if out.exists() and not out.is_dir():
+        return "exists and is not a directory; allowed: a directory (it is created if missing)"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create the output directory: {exc.strerror or exc}"
+    if not os.access(out, os.W_OK | os.X_OK):
+        return "the output directory is not writable"
+    return ""

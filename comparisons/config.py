@@ -110,44 +110,83 @@ class _Checker:
 
 # -- FMU parameters -----------------------------------------------------------------------------
 
+POSITIVE_PARAMETERS = ("m", "l", "Ix", "Iy", "Iz", "b", "d", "Omega_max", "max_step")
+"""FMU parameters that must be > 0 (the FMU's own rule, ``fmu/src/model.c``; the variable
+table's ``min``/``max`` carry only the closed bounds, Jr >= 0 and eta1..eta4 in [0, 1])."""
+
+
+def _row(name, type_, start, unit, lo, hi, description) -> dict:
+    lo = float(lo) if lo is not None else None
+    hi = float(hi) if hi is not None else None
+    positive = name in POSITIVE_PARAMETERS
+    if positive:
+        lo = 0.0 if lo is None else max(lo, 0.0)
+    return {"type": type_, "start": start, "unit": unit, "min": lo, "max": hi, "positive": positive,
+            "description": description}
+
+
 def fmu_parameters() -> dict[str, dict]:
     """The FMU's settable parameters by name: ``type`` (Real/Boolean), ``start``, ``unit``,
-    ``min``, ``max``, ``description``. Initial-state parameters (``x_0`` ...) are left out:
-    a scenario sets them through ``initial_state``."""
+    ``min``, ``max``, ``positive`` (``min`` excluded: the value must be > min), ``description``.
+
+    Names, types, units and the closed bounds come from the FMU's variable table
+    (``fmu.variables``); ``positive`` from :data:`POSITIVE_PARAMETERS`. Initial-state
+    parameters (``x_0`` ...) are left out: a scenario sets them through ``initial_state``."""
+    state_initials = {f"{n}_0" for n in STATE_NAMES}
     try:
         from fmu import variables as fv
-        rows = [v for v in fv.VARIABLES if v.causality == "parameter"]
-        out = {v.name: {"type": v.type, "start": v.start, "unit": v.unit, "min": v.min, "max": v.max,
-                        "description": v.description} for v in rows}
+        rows = [fv.variable(name) for name in fv.PARAMETER_NAMES if name not in state_initials]
     except ImportError:  # an installed FMU without the repository's table: read its modelDescription
         from fmpy import read_model_description
         import pysim
         md = read_model_description(str(pysim.default_fmu()))
-        out = {v.name: {"type": v.type, "start": v.start, "unit": v.unit, "min": v.min, "max": v.max,
-                        "description": v.description}
-               for v in md.modelVariables if v.causality == "parameter"}
-    state_initials = {f"{n}_0" for n in STATE_NAMES}
-    return {k: v for k, v in out.items() if k not in state_initials}
+        rows = [v for v in md.modelVariables if v.causality == "parameter" and v.name not in state_initials]
+    return {v.name: _row(v.name, v.type, v.start, v.unit, v.min, v.max, v.description) for v in rows}
+
+
+def parameter_domain(spec: dict) -> str:
+    """What a parameter allows, e.g. ``a finite number > 0 rad/s`` or ``a finite number in [0, 1]``."""
+    if spec["type"] == "Boolean":
+        return "true or false"
+    unit = spec.get("unit") or ""
+    u = f" {unit}" if unit and unit != "1" else ""
+    lo, hi = spec.get("min"), spec.get("max")
+    if lo is not None and hi is not None:
+        return f"a finite number in {'(' if spec.get('positive') else '['}{lo:g}, {hi:g}]{u}"
+    if lo is not None:
+        return f"a finite number {'>' if spec.get('positive') else '>='} {lo:g}{u}"
+    if hi is not None:
+        return f"a finite number <= {hi:g}{u}"
+    return f"a finite number{u and ' [' + u.strip() + ']'}"
 
 
 def _check_plant(ck: _Checker, value: Any, key: str, params: dict[str, dict]) -> dict:
+    """FMU parameters: known names, and values in the FMU's domain (else every run would fail)."""
     table = ck.table(value, key, None)
     out = {}
     for name, v in table.items():
         if name not in params:
+            if name.endswith("_0") and name[:-2] in STATE_NAMES:
+                raise ck.fail(f"{key}.{name}: the initial state is set per scenario, as "
+                              f"scenarios.NAME.initial_state = {{ {name[:-2]} = ... }}; allowed here: "
+                              f"{', '.join(params)}")
             raise ck.fail(f"{key}.{name}: unknown FMU parameter {name!r}; allowed: {', '.join(params)}")
         spec = params[name]
         if spec["type"] == "Boolean":
             out[name] = ck.boolean(v, f"{key}.{name}")
-        else:
-            lo = spec.get("min")
-            lo = float(lo) if lo is not None else None
-            hi = spec.get("max")
-            hi = float(hi) if hi is not None else None
-            number = ck.number(v, f"{key}.{name}", minimum=lo, maximum=hi, unit=spec.get("unit") or "")
-            if lo is None and name in MODEL_FIELDS and number <= 0:
-                raise ck.fail(f"{key}.{name} = {v!r}: must be > 0")
-            out[name] = number
+            continue
+        lo, hi = spec.get("min"), spec.get("max")
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+        if ok and lo is not None:
+            ok = v > lo if spec.get("positive") else v >= lo
+        if ok and hi is not None:
+            ok = v <= hi
+        if not ok:
+            unit = spec.get("unit") or ""
+            u = f" {unit}" if unit and unit != "1" and isinstance(v, (int, float)) and not isinstance(v, bool) else ""
+            raise ck.fail(f"{key}.{name} = {v!r}{u}: outside the FMU's domain (every run would fail); "
+                          f"allowed: {parameter_domain(spec)}")
+        out[name] = float(v)
     return out
 
 
@@ -331,7 +370,7 @@ class Job:
 class ReportSettings:
     """The ``[report]`` table."""
 
-    compare_to_paper: bool = True
+    compare_to_paper: bool = False   # user studies are other experiments; paper.toml sets it true
     chatter_scenario: str | None = None
     chatter_window: tuple[float, float] | None = None
     almost_no_overshoot_pct: float = 1.0

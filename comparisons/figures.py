@@ -1,7 +1,8 @@
 """The report's figures, drawn with matplotlib's Agg backend into PNG bytes.
 
 Each function takes plain data (arrays in SI units; angles in rad) and returns
-the PNG. Every controller keeps one colour in every figure (:data:`COLORS`); a
+the PNG. Every controller keeps one colour in every figure (:data:`COLORS`; MSMC
+also dash-dotted in the overlays, :data:`LINESTYLES`, as it often lies on SMC); a
 diverged run is drawn up to its divergence, ends in a cross and says so in the
 legend; a run that failed with an error is listed in the legend without a line.
 Angles are converted to degrees here, for display only.
@@ -15,15 +16,26 @@ import matplotlib
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLORS = {"pid": "#1f77b4", "lqr": "#ff7f0e", "fbl_pp": "#2ca02c", "fbl_lqr": "#d62728",
-          "smc": "#9467bd", "msmc": "#17becf"}
-"""One colour per controller, in every figure."""
+          "smc": "#9467bd", "msmc": "#8c564b"}
+"""One colour per controller, in every figure (SMC purple, MSMC brown: their curves often coincide)."""
+LINESTYLES = {"msmc": (0, (7, 2, 1.5, 2))}
+"""Line style per controller in the overlays (default solid): MSMC dash-dot, so it stays visible
+where it lies on top of SMC."""
 REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
 AXIS_NAMES = {"x": "x", "y": "y", "z": "z", "psi": "ψ"}
 
 RUN_STYLE = {"linewidth": 1.4}
+
+ERROR_COMPONENT_STYLES = {
+    "e_x": {"color": "#222222", "linestyle": "--", "linewidth": 1.1},
+    "e_y": {"color": "#e6a100", "linestyle": "-.", "linewidth": 1.3},
+    "e_z": {"color": "#e7298a", "linestyle": ":", "linewidth": 1.8},
+}
+"""The three position-error components in a tracking figure: each its own colour and style."""
 
 
 MAX_POINTS = 2500
@@ -85,10 +97,11 @@ def _plot_run(ax, run: dict, x, y, thin: bool = True, **kw) -> None:
     """One run's line in its colour; a cross where a diverged run ends; a legend-only entry for errors."""
     color = COLORS.get(run["name"], None)
     if run["status"] == "error" or x is None or len(x) == 0:
-        ax.plot([], [], color=color, linestyle=":", label=_legend_label(run))
+        ax.plot([], [], color=color, linestyle=":", label=_legend_label(run))   # legend entry only
         return
     xs, ys = _thin(x, y) if thin else (x, y)
-    ax.plot(xs, ys, color=color, label=_legend_label(run), **{**RUN_STYLE, **kw})
+    style = {**RUN_STYLE, "linestyle": LINESTYLES.get(run["name"], "-"), **kw}
+    ax.plot(xs, ys, color=color, label=_legend_label(run), **style)
     if run["status"] == "diverged":
         ax.plot([x[-1]], [y[-1]], marker="X", markersize=10, color=color, markeredgecolor="black")
 
@@ -141,11 +154,12 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
     ``run``: ``name``, ``label``, ``status``, ``diverged_at`` and the series ``time``,
     ``x, y, z`` and ``x_ref, y_ref, z_ref`` [m].
     """
-    fig = _figure(13.0, 4.4, left=0.02, right=0.99, bottom=0.13, top=0.86, wspace=0.28)
+    fig = _figure(13.0, 4.6)
     color = COLORS.get(run["name"])
-    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
-    ax_top = fig.add_subplot(1, 3, 2)
-    ax_err = fig.add_subplot(1, 3, 3)
+    # Explicit panel boxes (figure fractions): the 3-D panel's z label needs room before the top view.
+    ax3 = fig.add_axes((0.0, 0.06, 0.31, 0.84), projection="3d")
+    ax_top = fig.add_axes((0.40, 0.12, 0.24, 0.74))
+    ax_err = fig.add_axes((0.705, 0.12, 0.285, 0.66))
     has_data = run["status"] != "error" and run.get("time") is not None and len(run["time"]) > 0
     if has_data:
         t = np.asarray(run["time"])
@@ -154,13 +168,13 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
         ax3.plot(*_thin(xr, yr, zr), label="reference", **REFERENCE_STYLE)
         ax3.plot(*_thin(x, y, z), color=color, label=_legend_label(run), **RUN_STYLE)
         ax_top.plot(*_thin(xr, yr), label="reference", **REFERENCE_STYLE)
-        _plot_run(ax_top, run, x, y)
+        _plot_run(ax_top, run, x, y, linestyle="-")
         ax_top.plot([x[0]], [y[0]], marker="o", color=color, markersize=5, linestyle="none", label="start")
         ex, ey, ez = x - xr, y - yr, z - zr
         norm = np.sqrt(ex ** 2 + ey ** 2 + ez ** 2)
-        _plot_run(ax_err, {**run, "label": "|e|"}, t, norm)
-        for comp, name, style in ((ex, "e_x", ":"), (ey, "e_y", "-."), (ez, "e_z", (0, (1, 2)))):
-            ax_err.plot(*_thin(t, comp), color="0.35", linestyle=style, linewidth=0.9, label=name)
+        _plot_run(ax_err, {**run, "label": "|e|"}, t, norm, linestyle="-", linewidth=2.0)
+        for comp, name in ((ex, "e_x"), (ey, "e_y"), (ez, "e_z")):
+            ax_err.plot(*_thin(t, comp), label=name, **ERROR_COMPONENT_STYLES[name])
         if transient is not None and transient > 0:
             ax_err.axvspan(0, min(transient, float(t[-1])), color="0.5", alpha=0.12,
                            label="transient (not in RMS)")
@@ -187,6 +201,8 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
     ax3.set_ylabel("y [m]")
     ax3.set_zlabel("z [m]", labelpad=2)
     ax3.zaxis.get_major_formatter().set_useOffset(False)
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(5))
     ax3.set_title("3-D path")
     if has_data:
         ax3.legend(loc="upper left", fontsize=7)
@@ -194,9 +210,13 @@ def tracking_run(run: dict, title: str = "", transient: float | None = None, dpi
     ax_top.set_aspect("equal", adjustable="datalim")
     if has_data:
         ax_top.legend(loc="best", fontsize=7)
-    _style(ax_err, "time [s]", "position error [m]", "position error")
-    if has_data:
-        ax_err.legend(loc="upper right", fontsize=7, ncol=2)
+    _style(ax_err, "time [s]", "error = path − reference [m]")
+    if has_data:   # above the panel, under its title: inside, it would hide the errors
+        ax_err.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=7, ncol=3, frameon=False,
+                      handlelength=3.0, columnspacing=0.8)
+        ax_err.set_title("position error", pad=38)
+    else:
+        ax_err.set_title("position error")
     if title:
         fig.suptitle(title)
     return _png(fig, dpi)
@@ -223,7 +243,7 @@ def error_overlay(runs: list[dict], title: str = "", transient: float | None = N
 
 def chattering(runs: list[dict], window: tuple[float, float], title: str = "", dpi: int = 100) -> bytes:
     """Roll and pitch torques U2, U3 of SMC and MSMC: whole run, and zoomed on ``window`` [s]."""
-    fig = _figure(12.0, 6.5, left=0.07, right=0.98, bottom=0.08, top=0.9, hspace=0.42, wspace=0.2)
+    fig = _figure(12.0, 6.8, left=0.07, right=0.98, bottom=0.08, top=0.84, hspace=0.42, wspace=0.2)
     axes = fig.subplots(2, 2)
     for col, signal in enumerate(("U2", "U3")):
         for row, zoom in enumerate((False, True)):
@@ -238,12 +258,18 @@ def chattering(runs: list[dict], window: tuple[float, float], title: str = "", d
                 if zoom:
                     keep = (t >= window[0]) & (t <= window[1])
                     t, u = t[keep], u[keep]
-                _plot_run(ax, run, t, u, thin=not zoom, linewidth=1.0 if zoom else 0.8)
+                # MSMC drawn over SMC, thicker: it stays visible where the two coincide
+                width = (1.0 if zoom else 0.8) * (1.8 if run["name"] == "msmc" else 1.0)
+                _plot_run(ax, run, t, u, thin=not zoom, linewidth=width, zorder=3 if run["name"] == "msmc" else 2)
             where = f", {window[0]:g}-{window[1]:g} s" if zoom else ", whole run"
             _style(ax, "time [s]", f"{signal} [N m]", f"{signal} ({'roll' if signal == 'U2' else 'pitch'} torque){where}")
-            ax.legend(loc="upper right", fontsize=8)
+    # One legend for the four panels, above them: a legend inside would hide SMC's spikes.
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.945), ncol=len(handles),
+                   fontsize=9, frameon=False)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=0.985)
     return _png(fig, dpi)
 
 

@@ -209,11 +209,18 @@ def step_info_control(t, y, y_final: float, y_initial: float | None = None, t_st
 
     Shifts the response by ``y_initial`` and the time by ``t_step`` (step_info
     assumes both zero) and passes the commanded change as ``yfinal``. Returns
-    step_info's dict (``RiseTime``, ``SettlingTime``, ``Overshoot`` ...).
+    step_info's dict (``RiseTime``, ``SettlingTime``, ``Overshoot`` ...). A response that
+    never reaches the upper rise limit (step_info raises IndexError on it) gives NaN for
+    every entry, as :func:`step_metrics` has no rise time either.
     """
     import control
 
     t, y, y0, t_step = _after_step(t, y, y_initial, t_step)
+    change = float(y_final) - y0
+    if change != 0.0 and not np.max((y - y0) / change) >= rise_limits[1]:
+        keys = ("RiseTime", "SettlingTime", "SettlingMin", "SettlingMax", "Overshoot", "Undershoot",
+                "Peak", "PeakTime", "SteadyStateValue")
+        return {k: float("nan") for k in keys}
     return control.step_info(y - y0, T=t - t_step, yfinal=float(y_final) - y0,
                              SettlingTimeThreshold=settling_band, RiseTimeLimits=tuple(rise_limits))
 

@@ -634,7 +634,8 @@ class StudyReport:
 def _progress_line(outcome: RunOutcome, done: int, total: int) -> str:
     status = outcome.status_text()
     if outcome.status == "error":
-        status += f": {outcome.message.splitlines()[0][:100]}" if outcome.message else ""
+        # one line per run: the message cut at a word boundary (whole in runs.csv and the report)
+        status += f": {an.shorten(outcome.message, 110)}" if outcome.message else ""
     return (f"[{done:>{len(str(total))}}/{total}] {outcome.variant:<10} {outcome.scenario:<13} "
             f"{LABELS[outcome.controller]:<8} {status:<22} {outcome.wall_time:6.2f} s")
 

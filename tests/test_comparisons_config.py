@@ -154,6 +154,25 @@ BAD = [
      ["report.chatter_scenario", "'nope'", "allowed: s"]),
     ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step', t_step = 2.0 }",
      ["t_step", "2.0", "< duration"]),
+    # FMU parameter domains (the FMU would refuse these and every run would end in "error")
+    ("[plant]\nOmega_max = -5\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.Omega_max = -5", "rad/s", "allowed: a finite number > 0 rad/s"]),
+    ("[plant]\neta1 = 2\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.eta1 = 2", "allowed: a finite number in [0, 1]"]),
+    ("[plant]\nmax_step = 0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.max_step = 0", "> 0 s"]),
+    ("[plant]\nJr = -1e-3\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.Jr = -0.001", ">= 0 kg.m2"]),
+    ("[plant]\ng = nan\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.g = nan", "finite"]),
+    ("[plant]\nd = 0.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.d = 0.0", "> 0"]),
+    ("[variants.broken]\nplant = { eta3 = -0.1 }\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["variants.broken.plant.eta3 = -0.1", "[0, 1]"]),
+    ("[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }\nplant = { Ix = -1.0 }",
+     ["scenarios.s.plant.Ix = -1.0", "> 0 kg.m2"]),
+    ("[plant]\nz_0 = 1.0\n[scenarios.s]\nduration = 1.0\nreference = { kind = 'step' }",
+     ["plant.z_0", "initial_state", "Omega_max"]),
 ]
 
 
@@ -190,3 +209,67 @@ def test_command_line_reports_bad_files_cleanly(tmp_path, capsys):
 
     assert main(["run", str(good), "--jobs", "0"]) == 2
     assert "--jobs" in capsys.readouterr().err
+
+
+def test_plant_domains_are_those_of_the_fmu_variable_table():
+    """The check takes names, types and bounds from fmu.variables; only '> 0' is our own list."""
+    from fmu import variables as fv
+    params = config.fmu_parameters()
+    assert set(params) == {n for n in fv.PARAMETER_NAMES if not n.endswith("_0")}
+    for name, spec in params.items():
+        row = fv.variable(name)
+        assert spec["type"] == row.type and spec["unit"] == row.unit and spec["start"] == row.start
+        if row.min is not None:
+            assert spec["min"] == row.min
+        if row.max is not None:
+            assert spec["max"] == row.max
+    assert {n for n, spec in params.items() if spec["positive"]} == set(config.POSITIVE_PARAMETERS)
+    assert params["Jr"]["min"] == 0.0 and not params["Jr"]["positive"]
+    assert (params["eta2"]["min"], params["eta2"]["max"]) == (0.0, 1.0)
+    assert params["saturate"]["type"] == "Boolean"
+    # the FMU's defaults and the edges of its domain are accepted
+    edges = "\n".join(["Jr = 0.0", "eta1 = 0.0", "eta2 = 1.0", "g = 9.7", "saturate = true",
+                        "Omega_max = 1e-3"])
+    study = parse(f"[plant]\n{edges}\n" + GOOD)
+    assert study.plant["Jr"] == 0.0 and study.plant["eta1"] == 0.0 and study.plant["saturate"] is True
+    defaults = "\n".join(f"{n} = {str(spec['start']).lower()}" for n, spec in params.items())
+    assert parse(f"[plant]\n{defaults}\n" + GOOD).plant["m"] == params["m"]["start"]
+
+
+def test_check_command_rejects_what_the_fmu_would_refuse(tmp_path, capsys):
+    for line, words in (("Omega_max = -5", ["plant.Omega_max = -5", "> 0 rad/s"]),
+                        ("eta1 = 2", ["plant.eta1 = 2", "[0, 1]"]),
+                        ("max_step = 0", ["plant.max_step = 0", "> 0 s"])):
+        bad = tmp_path / "fmu.toml"
+        bad.write_text(f"[plant]\n{line}\n" + GOOD)
+        assert main(["check", str(bad)]) == 2
+        captured = capsys.readouterr()
+        assert captured.out == ""
+        err = captured.err
+        assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+        for word in words:
+            assert word in err, (word, err)
+
+
+def test_a_user_study_is_not_compared_with_the_paper_by_default():
+    assert parse(GOOD).report.compare_to_paper is False
+    assert parse("[report]\ncompare_to_paper = true\n" + GOOD).report.compare_to_paper is True
+    assert config.load(config.PAPER_TOML).report.compare_to_paper is True
+
+
+def test_an_unusable_output_directory_is_a_one_line_error(tmp_path, capsys):
+    good = tmp_path / "good.toml"
+    good.write_text(GOOD)
+    a_file = tmp_path / "taken"
+    a_file.write_text("not a directory")
+    for out, reason in ((a_file, "not a directory"), (a_file / "sub", "cannot create"),
+                        (Path("/proc/nope"), "cannot create")):
+        assert main(["run", str(good), "--out", str(out), "--quiet"]) == 2
+        captured = capsys.readouterr()
+        assert captured.out == ""
+        err = captured.err
+        assert err.startswith(f"error: --out {out}: ") and reason in err, err
+        assert err.count("\n") == 1 and "Traceback" not in err
+    assert a_file.read_text() == "not a directory"
+    assert main(["paper", "--out", str(a_file), "--quiet"]) == 2
+    assert "not a directory" in capsys.readouterr().err

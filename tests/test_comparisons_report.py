@@ -3,6 +3,7 @@ import base64
 import csv
 import html.parser
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ transient = 1.0
 steady_state_window = 0.5
 
 [report]
+compare_to_paper = true       # a user file does not compare by default; this one mirrors the paper's study
 chatter_window = [1.0, 1.5]
 dpi = 50
 
@@ -216,10 +218,12 @@ def test_parallel_and_serial_runs_give_identical_metrics(short):
     assert rows == from_parallel
 
 
-def test_a_diverging_controller_is_marked_and_the_report_still_written(tmp_path):
+def test_a_diverging_controller_is_marked_and_the_report_still_written(tmp_path, capsys):
     path = _write(tmp_path, "diverging", DIVERGING)
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
+    (line,) = capsys.readouterr().out.splitlines()          # --quiet: only where the report is
+    assert str(out / "index.html") in line and "diverged" in line
     runs = {r["controller"]: r for r in _csv_rows(out / "runs.csv") if r["scenario"] == "step"}
     assert runs["pid"]["status"] == "diverged" and 0.0 < float(runs["pid"]["diverged_at_s"]) < 3.0
     assert "out of bounds" in runs["pid"]["message"]
@@ -279,3 +283,236 @@ def test_an_exception_in_one_run_does_not_lose_the_others(tmp_path):
     assert "error" in md
     # the summary names the failed run, its status and the exception
     assert "SMC on step (nominal): error – ZeroDivisionError: deliberate failure" in md
+
+
+# -- claims that cannot be checked, messages, --quiet, figures ----------------------------------------
+
+ALL_SIX_STEP = """
+[study]
+name = "broken"
+control_step = 0.01
+
+[report]
+compare_to_paper = true
+dpi = 30
+
+[scenarios.step]
+duration = 1.0
+reference = { kind = "step", x = 1.0, y = 1.0, z = 1.0, psi = 0.5 }
+"""
+
+SUBSET = """
+[study]
+name = "subset"
+controllers = ["pid", "smc", "msmc"]
+control_step = 0.005
+
+[metrics]
+transient = 0.5
+
+[report]
+compare_to_paper = true
+dpi = 30
+
+[scenarios.step]
+duration = 2.0
+reference = { kind = "step", x = 1.0, y = 1.0, z = 1.0, psi = 0.5 }
+
+[scenarios.helix]
+duration = 1.0
+reference = { kind = "helix", radius = 0.5, omega = 1.0 }
+"""
+
+
+def _claims_column(path: Path) -> dict[str, list[str]]:
+    """Claim id -> the cells of its row in the report's claims table."""
+    parsed = _parse_html(path)
+    table = next(t for t in parsed.tables if t["caption"] == "The paper's claims, checked")
+    return {row[0]: row for row in table["rows"][1:]}
+
+
+def test_claims_on_failed_runs_cannot_be_checked(tmp_path, monkeypatch, capsys):
+    """Omega_max = -5 (which the file check now refuses) makes the FMU refuse every run: no claim holds."""
+    import dataclasses
+    from comparisons import cli
+    study = config.parse(__import__("tomllib").loads(ALL_SIX_STEP), str(tmp_path / "broken.toml"))
+    study = dataclasses.replace(study, plant={**study.plant, "Omega_max": -5.0})
+    monkeypatch.setattr(cli, "load", lambda path: study)
+    out = tmp_path / "out"
+    assert main(["run", "broken.toml", "--out", str(out), "--jobs", "1"]) == 1
+    captured = capsys.readouterr()
+    claim_lines = [line for line in captured.out.splitlines() if line.startswith("  S")]
+    assert len(claim_lines) == 10
+    for line in claim_lines:
+        ours = line.split(": ", 1)[1].split(" [paper's own tables")[0]
+        assert ours.startswith("nominal: cannot be checked (") and "failed with an error" in ours, line
+        assert "holds" not in ours, line
+    # progress lines: the message cut at a word boundary (never mid-word), whole in runs.csv
+    messages = [r["message"] for r in _csv_rows(out / "runs.csv")]
+    progress = [line for line in captured.out.splitlines() if line.startswith("[")]
+    assert len(progress) == 6
+    for line in progress:
+        shown = line.split("error: ", 1)[1]
+        if "…" in shown:
+            shown = shown.split("…")[0]
+            assert any(m.startswith(shown) and m[len(shown)] in " ,;:" for m in messages), line
+        else:
+            assert re.sub(r"\s+\d+\.\d+ s$", "", shown) in messages, line
+    # the whole message in the report's summary and in runs.csv
+    md = (out / "report.md").read_text(encoding="utf-8")
+    summary = md.split("## Summary")[1].split("## Setup")[0]
+    assert "Omega_max (rotor speed limit) must be finite and > 0 rad/s; nothing was set" in summary
+    assert "none of the paper's 10 claims could be checked" in summary
+    runs = _csv_rows(out / "runs.csv")
+    assert all(r["status"] == "error" and r["message"].count("nothing was set") == 1 for r in runs)
+    claims = _claims_column(out / "index.html")
+    assert set(claims) == {f"S{i}" for i in range(1, 11)}
+    for cid, row in claims.items():
+        assert row[-1].startswith("cannot be checked (") and "failed with an error" in row[-1], row
+        assert not row[-1].startswith("holds")
+    assert claims["S5"][-1] == "cannot be checked (LQR failed with an error)"
+    assert claims["S1"][-1] == "cannot be checked (PID, LQR, FBL+PP, FBL+LQR, SMC, MSMC failed with an error)"
+    assert claims["S1"][3].startswith("partly (3 of 4)")          # the paper's own tables are still checked
+
+
+def test_claims_about_controllers_that_were_not_run_cannot_be_checked(tmp_path, capsys):
+    from comparisons import analysis as an
+    from comparisons.report import summary_text
+    study = config.parse(__import__("tomllib").loads(SUBSET), str(tmp_path / "subset.toml"))
+    report = run_study(study, tmp_path / "out", jobs=1, echo=None)
+    claims = {c.id: c for c in an.check_step_claims(report.results) + an.check_tracking_claims(report.results)}
+    ours = {cid: c.ours["default"] for cid, c in claims.items()}
+    assert ours["S9"].text == "cannot be checked (LQR, FBL+PP, FBL+LQR not run)"
+    assert ours["S10"].text == "cannot be checked (LQR, FBL+PP, FBL+LQR not run)"
+    for cid in ("S1", "S2", "S3", "S6", "S7", "T1", "T2", "T4", "T6"):   # best / worst of all six
+        assert ours[cid].kind == "cannot be checked" and "not run" in ours[cid].text, cid
+    assert ours["S5"].text == "cannot be checked (LQR not run)"
+    assert ours["S8"].text == "cannot be checked (FBL+PP not run)"
+    assert ours["T3"].text == "cannot be checked (FBL+PP, LQR not run on helix)"
+    assert ours["S4"].kind != "cannot be checked"                # PID, SMC and MSMC ran
+    assert ours["T5"].kind != "cannot be checked"                # SMC and MSMC ran
+    # the paper's own tables have all six controllers
+    assert claims["S9"].paper.text == "partly (1 of 3)" and claims["S10"].paper.text == "holds"
+    text = summary_text(report)
+    assert "S9 PID, LQR and FBL+LQR have the three best mean ranks over all step metrics: " \
+           "nominal: cannot be checked (LQR, FBL+PP, FBL+LQR not run)" in text
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "cannot be checked (LQR, FBL+PP, FBL+LQR not run)" in md
+    row = _claims_column(tmp_path / "out" / "index.html")["S9"]
+    assert row[-1] == "cannot be checked (LQR, FBL+PP, FBL+LQR not run)"
+
+
+def test_claim_checks_name_missing_controllers_on_their_own():
+    from comparisons import analysis as an
+    values = {"rise_time": {"x": {"pid": 1.0, "smc": 2.0, "msmc": 3.0}},
+              "overshoot": {"x": {"pid": 0.0, "smc": 0.0, "msmc": 0.0}},
+              "settling_time": {"x": {"pid": 1.0, "smc": 2.0, "msmc": 3.0}}}
+    assert an._conclusion_claim(values).text == "cannot be checked (LQR, FBL+PP, FBL+LQR not run)"
+    assert an._fbl_pp_last(values).kind == "cannot be checked"
+    assert an._extreme_claim(values, "rise_time", "pid", largest=False).kind == "cannot be checked"
+    assert an._threshold_claim(values, "overshoot", ("lqr",), 1.0, 10.0).text == "cannot be checked (LQR not run)"
+    assert an._threshold_claim(values, "overshoot", ("pid",), -math.inf, 1.0).text == "holds"
+
+
+def test_error_messages_are_cut_at_word_boundaries_only_on_the_progress_line():
+    from comparisons import analysis as an
+    from comparisons.report import _progress_line
+    message = ("pysim.plant.PlantError: setting Omega_max = -5.0 failed with fmi2Error: [fmi2Error] fmi2SetReal: "
+               "Omega_max (rotor speed limit) must be finite and > 0 rad/s; nothing was set (at plant.py:178)")
+    o = runner.RunOutcome(0, "default", "step", "pid", "error", message=message, wall_time=0.1)
+    line = _progress_line(o, 1, 6)
+    assert "…" in line
+    shown = line.split("error: ", 1)[1].split("…")[0]
+    assert message.startswith(shown) and message[len(shown)] in " ,;:"     # a whole word, then "…"
+    assert line.rstrip().endswith("0.10 s")
+    assert an.shorten("short message", 80) == "short message"
+    assert an.shorten("alpha beta gamma", 12) == "alpha beta…"
+    assert an.one_line("a\n  b") == "a b"
+
+
+def test_quiet_prints_only_where_the_report_is(tmp_path, capsys):
+    path = _write(tmp_path, "tiny", "[study]\nname = 'tiny'\ncontrollers = ['pid']\ncontrol_step = 0.01\n"
+                                    "[report]\ndpi = 30\n[scenarios.step]\nduration = 0.5\n"
+                                    "reference = { kind = 'step', z = 0.5 }\n")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--jobs", "1", "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    lines = captured.out.splitlines()
+    assert len(lines) == 1 and str(out / "index.html") in lines[0] and str(out / "report.md") in lines[0]
+    assert "(1 runs)" in lines[0]
+
+
+def test_a_quiet_run_with_failures_says_so(tmp_path, monkeypatch, capsys):
+    import dataclasses
+    from comparisons import cli
+    study = config.parse(__import__("tomllib").loads(ALL_SIX_STEP.replace("compare_to_paper = true", "")),
+                         str(tmp_path / "broken.toml"))
+    study = dataclasses.replace(study, plant={**study.plant, "Omega_max": -5.0},
+                                controllers=("pid",), scenarios=tuple(
+                                    dataclasses.replace(s, controllers=("pid",)) for s in study.scenarios))
+    monkeypatch.setattr(cli, "load", lambda path: study)
+    assert main(["run", "broken.toml", "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"]) == 1
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert len(lines) == 1 and "index.html" in lines[0] and "1 failed with an error" in lines[0]
+    assert "warning: 1 run(s) failed" in captured.err and "nothing was set" in captured.err
+
+
+def _capture_figure(monkeypatch):
+    from comparisons import figures as fg
+    figs = []
+    monkeypatch.setattr(fg, "_png", lambda fig, dpi: figs.append(fig) or b"")
+    return fg, figs
+
+
+def _overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_tracking_figure_tells_the_error_components_apart(monkeypatch):
+    fg, figs = _capture_figure(monkeypatch)
+    t = np.linspace(0.0, 3.0, 301)
+    run = {"name": "smc", "label": "SMC", "status": "ok", "diverged_at": None, "time": t,
+           "x": np.cos(t), "y": np.sin(t), "z": 0.1 * t,
+           "x_ref": np.cos(t) + 0.01, "y_ref": np.sin(t), "z_ref": 0.1 * t + 0.02}
+    fg.tracking_run(run, title="SMC", transient=1.0)
+    (fig,) = figs
+    ax3, ax_top, ax_err = fig.axes
+    lines = {line.get_label(): line for line in ax_err.get_lines()}
+    comps = [lines[n] for n in ("e_x", "e_y", "e_z")]
+    assert len({line.get_color() for line in comps}) == 3
+    assert len({str(line.get_linestyle()) for line in comps}) == 3
+    assert all(line.get_color() != lines["|e|"].get_color() for line in comps)
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    assert not _overlaps(ax3.get_tightbbox(r), ax_top.get_tightbbox(r))      # 3-D labels clear of the next panel
+    assert not _overlaps(ax_top.get_tightbbox(r), ax_err.get_tightbbox(r))
+    legend = ax_err.get_legend()
+    assert {t.get_text() for t in legend.get_texts()} >= {"|e|", "e_x", "e_y", "e_z"}
+    assert not _overlaps(legend.get_window_extent(r), ax_err.get_window_extent(r))   # not on the data
+    width, _ = fig.canvas.get_width_height()
+    assert legend.get_window_extent(r).x1 <= width
+
+
+def test_smc_and_msmc_are_told_apart_and_the_chattering_legend_is_off_the_data(monkeypatch):
+    from matplotlib.colors import to_rgb
+    fg, figs = _capture_figure(monkeypatch)
+    colours = [to_rgb(c) for c in fg.COLORS.values()]
+    assert len(set(colours)) == len(colours)
+    assert fg.LINESTYLES.get("msmc", "-") not in ("-", "solid")              # dashed: visible on top of SMC
+    t = np.linspace(0.0, 2.0, 2001)
+    runs = [{"name": c, "label": LABELS[c], "status": "ok", "diverged_at": None, "time": t,
+             "U2": np.sign(np.sin(200 * t)) * (0.05 if c == "smc" else 0.0),
+             "U3": np.sign(np.cos(200 * t)) * (0.05 if c == "smc" else 0.0)} for c in ("smc", "msmc")]
+    fg.chattering(runs, (1.0, 1.5), title="helix")
+    (fig,) = figs
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["SMC", "MSMC"]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    box = legend.get_window_extent(r)
+    assert not any(_overlaps(box, ax.get_window_extent(r)) for ax in fig.axes)
+    msmc = next(line for line in fig.axes[0].get_lines() if line.get_label() == "MSMC")
+    assert msmc.get_linestyle() not in ("-", "solid")

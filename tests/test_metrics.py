@@ -176,3 +176,15 @@ def test_run_metrics_rows_step_and_tracking():
     assert list(rows) == list(M.AXES) + ["position"]
     assert rows["position"].get("peak_error") == pytest.approx(math.exp(-5.0 / 0.5), rel=1e-9)
     assert math.isnan(rows["x"].get("settling_time_s"))
+
+
+def test_step_info_cross_check_on_a_response_that_never_rises():
+    """control.step_info raises IndexError on a response short of 90 %; the cross-check gives NaN,
+    like our rise time, instead of turning a good run into an error."""
+    t = np.arange(0.0, 0.5 + DT / 2, DT)
+    y = first_order(t, 2.0)            # reaches 22 % of the step in 0.5 s
+    ours = M.step_metrics(t, y, y_final=1.0)
+    assert math.isnan(ours.rise_time)
+    theirs = M.step_info_control(t, y, y_final=1.0)
+    assert math.isnan(theirs["RiseTime"]) and math.isnan(theirs["SettlingTime"])
+    assert math.isnan(theirs["Overshoot"])
