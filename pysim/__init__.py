@@ -5,8 +5,8 @@ Examples
 --------
 >>> import pysim, controllers
 >>> scenario = pysim.Scenario("step", pysim.Step(), duration=10.0)
->>> result = pysim.simulate(controllers.make("pid"), scenario)   # doctest: +SKIP
->>> result.status                                                   # doctest: +SKIP
+>>> result = pysim.simulate(controllers.make("pid"), scenario)
+>>> result.status
 'ok'
 """
 from .references import Reference, Step, Helix, FigureEight, LeeBenchmark, make_reference

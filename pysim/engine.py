@@ -58,8 +58,8 @@ def simulate(controller, scenario: Scenario, fmu_path: str | Path | None = None,
     Examples
     --------
     >>> import controllers, pysim
-    >>> r = pysim.simulate(controllers.make("pid"), pysim.Scenario("step", pysim.Step(), 5.0))  # doctest: +SKIP
-    >>> r.status                                                                                # doctest: +SKIP
+    >>> r = pysim.simulate(controllers.make("pid"), pysim.Scenario("step", pysim.Step(), 5.0))
+    >>> r.status
     'ok'
     """
     if not isinstance(scenario, Scenario):

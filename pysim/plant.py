@@ -143,9 +143,12 @@ class Plant:
 
     Examples
     --------
-    >>> p = Plant()                                        # doctest: +SKIP
-    >>> p.start({"saturate": True}, np.zeros(12))           # doctest: +SKIP
-    >>> status = p.step(0.0, 1e-3)                          # doctest: +SKIP
+    >>> p = Plant()
+    >>> p.start({"saturate": True}, np.zeros(12))
+    >>> p.inputs[:4] = [0.65 * 9.81, 0.0, 0.0, 0.0]   # hover: U1 = m g
+    >>> p.step(0.0, 1e-3), float(p.outputs[6])       # status fmi2OK, z [m]
+    (0, 0.0)
+    >>> p.close()
     """
 
     def __init__(self, fmu_path: str | Path | None = None) -> None:
@@ -279,8 +282,8 @@ def linearize(parameters: dict | None = None, fmu_path: str | Path | None = None
 
     Examples
     --------
-    >>> A, B = linearize()            # doctest: +SKIP
-    >>> round(A[9, 2], 2)             # d x_ddot / d theta = g
+    >>> A, B = linearize()
+    >>> round(float(A[9, 2]), 6)      # d x_ddot / d theta = g [m/s^2]
     9.81
     """
     parameters = dict(parameters or {})
