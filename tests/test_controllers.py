@@ -6,8 +6,8 @@ the controllers' code, so that b(X), D(X) and A, B are checked against the model
 from __future__ import annotations
 
 import math
-import time
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -366,30 +366,22 @@ def test_fbl_singularities_raise_controller_error_not_nan(name):
     assert np.all(np.isfinite(c.control(0.0, state, ref)))
 
 
-# ---------------------------------------------------------------- speed
+# ---------------------------------------------------------------- design once
+# Speed itself is measured by benchmarks/bench_controllers.py, not by timed tests.
 
-def _us_per_call(c, calls=3000):
+@pytest.mark.parametrize("name", list(controllers.NAMES))
+def test_control_does_no_design_work_per_call(name, monkeypatch):
+    """Gains are designed at construction: control() never calls python-control's design functions."""
+    c = controllers.make(name)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError(f"{name}.control() called a gain-design function")
+
+    for function in ("lqr", "place", "acker", "care", "dlqr"):
+        monkeypatch.setattr(ct, function, forbidden, raising=False)
     rng = np.random.default_rng(0)
-    states = rng.normal(scale=0.05, size=(calls, 12))
     ref = np.zeros((4, 5))
     ref[:, 0] = 1.0
-    best = math.inf
-    for _ in range(3):
-        c.reset(dt=1e-3)
-        t0 = time.perf_counter()
-        for k in range(calls):
-            c.control(k * 1e-3, states[k], ref)
-        best = min(best, (time.perf_counter() - t0) / calls)
-    return best * 1e6
-
-
-def test_pid_control_is_fast():
-    """The PID loop must allow 20,000 closed-loop steps/s: control() well under 30 us."""
-    assert _us_per_call(controllers.make("pid")) < 30.0
-
-
-@pytest.mark.parametrize("name", ["lqr", "fbl_pp", "fbl_lqr", "smc", "msmc"])
-def test_every_control_call_stays_cheap(name):
-    """control() runs 1000 times per simulated second: no per-call design work (a few us
-    measured; the bound leaves room for a loaded machine)."""
-    assert _us_per_call(controllers.make(name)) < 100.0
+    c.reset(dt=1e-3)
+    for k in range(50):
+        assert np.all(np.isfinite(c.control(k * 1e-3, rng.normal(scale=0.05, size=12), ref)))
