@@ -105,7 +105,11 @@ def simulate(controller, scenario: Scenario, fmu_path: str | Path | None = None,
             status, reason, diverged_at = STATUS_DIVERGED, f"controller: {exc}", t
             n_states, n_commands = k + 1, k
             break
-        u_commanded[k] = u
+        try:
+            u_commanded[k] = u
+        except (ValueError, TypeError):
+            raise TypeError(f"{getattr(controller, 'name', controller)!s}.control returned {u!r} at t = {t:.6g} s; "
+                            "expected 4 numbers: U1 [N], U2, U3, U4 [N m]") from None
         if k == n - 1:
             break
         fmu_u[:] = u
@@ -135,7 +139,7 @@ def simulate(controller, scenario: Scenario, fmu_path: str | Path | None = None,
 
     # A last state without a command of its own holds the previous command.
     if n_commands < n_states:
-        u_commanded[n_commands:n_states] = u_commanded[n_commands - 1] if n_commands > 0 else fmu_u
+        u_commanded[n_commands:n_states] = u_commanded[n_commands - 1] if n_commands > 0 else fmu.start_inputs
     # The applied inputs and rotor speeds of interval k are read at its end, t_{k+1}.
     actuators = np.empty((n_states, 8))
     actuators[:n_states - 1] = outputs[1:n_states, 12:20]

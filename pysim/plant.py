@@ -175,6 +175,8 @@ class Plant:
         self._get_real = self._fmi["fmi2GetReal"]
         self._component = self.fmu.component
         self._initial_vrs = self.file.vr_array([f"{n}_0" for n in STATE_NAMES])
+        self.start_inputs = np.array([float(self.file.variable(n).start or 0.0) for n in INPUT_NAMES])
+        """U1..U4 as the FMU starts them (its start values): what it applies before any command."""
 
     def _check(self, status: int, what: str) -> None:
         if status > fmi2Warning:

@@ -15,7 +15,7 @@ array([0. , 0.5])
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass, is_dataclass
 
 import numpy as np
 
@@ -64,8 +64,8 @@ class Reference:
         return self.sample(np.array([float(t)]))[0]
 
     def describe(self) -> dict:
-        """The reference's kind and settings, for reports."""
-        return {"kind": self.kind, **asdict(self)}
+        """The reference's kind and settings (its dataclass fields, if it is one), for reports."""
+        return {"kind": self.kind, **(asdict(self) if is_dataclass(self) else {})}
 
 
 @dataclass(frozen=True)

@@ -211,3 +211,27 @@ def test_linearize_names_a_wrong_operating_point(fmu_path):
     # An operating point away from hover: tilted by 0.1 rad, d x_ddot / d U1 = sin(theta) / m.
     A, B = pysim.linearize(fmu_path=fmu_path, state=np.array([0, 0, 0.1] + [0] * 9))
     assert B[9, 0] == pytest.approx(math.sin(0.1) / M, rel=1e-8)
+
+
+def test_a_malformed_command_is_named(fmu_path):
+    with pytest.raises(TypeError, match=r"constant.control returned array\(\[1., 2.\]\) at t = 0 s; expected 4 numbers"):
+        simulate(Constant([1.0, 2.0]), Scenario("bad", Step(), duration=0.01), fmu_path=fmu_path)
+
+
+def test_controller_error_at_start_logs_the_fmu_start_inputs(fmu_path):
+    from controllers.base import ControllerError
+    simulate(Constant([9.0, 0.1, 0.2, 0.3]), Scenario("a", Step(), duration=0.01), fmu_path=fmu_path)
+    r = simulate(Raises(ControllerError("no command"), at=0.0), Scenario("b", Step(), duration=0.01),
+                 fmu_path=fmu_path)
+    assert r.status == "diverged" and r.time.size == 1
+    np.testing.assert_array_equal(r.u_commanded[0], [6.3765, 0.0, 0.0, 0.0])
+
+
+def test_a_reference_need_not_be_a_dataclass(fmu_path):
+    class Hold(pysim.Reference):
+        kind = "hold"
+
+        def sample(self, times):
+            return np.zeros((np.size(times), 4, 5))
+    r = simulate(Constant(HOVER), Scenario("hold", Hold(), duration=0.01), fmu_path=fmu_path)
+    assert r.status == "ok" and r.metadata["reference"] == {"kind": "hold"}
