@@ -14,6 +14,17 @@
 
 #include <stdbool.h>
 
+/*
+ * The model functions are internal to the FMU binary: only the fmi2* functions
+ * (declared FMI2_Export in fmi2Functions.h) are exported from the shared
+ * library, whatever flags the binary is built with (builder.py, fmpy compile).
+ */
+#if defined(__GNUC__) && !defined(_WIN32) && !defined(__CYGWIN__)
+#define MODEL_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define MODEL_INTERNAL
+#endif
+
 /* Index of each entry of the 12-element state vector (the paper's order). */
 enum {
     STATE_PHI = 0,        /* roll angle [rad] */
@@ -80,34 +91,34 @@ typedef enum {
 } ModelStatus;
 
 /* Error message for the first parameter out of its domain, NULL if all valid. */
-const char *model_validate_parameters(const ModelParameters *param);
+MODEL_INTERNAL const char *model_validate_parameters(const ModelParameters *param);
 
 /* Put the state back to param.initial_state (time is left alone). */
-void model_reset_state(ModelData *md);
+MODEL_INTERNAL void model_reset_state(ModelData *md);
 
 /*
  * Recompute md->actuator after md->input or md->param changed (the mixer runs
  * here, once, not in every integrator stage). MODEL_NON_FINITE if the
  * commanded inputs need rotor speeds beyond the doubles.
  */
-ModelStatus model_update_actuators(ModelData *md);
+MODEL_INTERNAL ModelStatus model_update_actuators(ModelData *md);
 
 /* Tell the model md->state changed behind its back (invalidates derivative). */
-void model_state_changed(ModelData *md);
+MODEL_INTERNAL void model_state_changed(ModelData *md);
 
 /* Make md->derivative current; MODEL_NON_FINITE if it is not finite. */
-ModelStatus model_update_derivatives(ModelData *md);
+MODEL_INTERNAL ModelStatus model_update_derivatives(ModelData *md);
 
 /*
  * Rotor mixer: solve the plus-configuration allocation for W_i = Omega_i^2,
  * clip to [0, Omega_max^2] if saturate, scale by eta_i, and return the
  * inputs those W produce together with the signed rotor speeds.
  */
-void model_apply_actuators(const ModelParameters *param, const double U_cmd[4],
+MODEL_INTERNAL void model_apply_actuators(const ModelParameters *param, const double U_cmd[4],
                            ActuatorOutputs *out);
 
 /* Time derivative of the state x for the given actuator outputs. */
-void model_derivatives(const ModelParameters *param, const ModelInputs *input,
+MODEL_INTERNAL void model_derivatives(const ModelParameters *param, const ModelInputs *input,
                        const ActuatorOutputs *actuator, const double x[N_STATES],
                        double dx[N_STATES]);
 
@@ -117,16 +128,16 @@ void model_derivatives(const ModelParameters *param, const ModelInputs *input,
  * Returns 0 if the count would exceed MODEL_MAX_SUBSTEPS.
  */
 #define MODEL_MAX_SUBSTEPS 1000000000L
-long model_substep_count(double h, double max_step);
+MODEL_INTERNAL long model_substep_count(double h, double max_step);
 
 /*
  * Advance md->state by h > 0 seconds with classic RK4 in equal substeps no
  * longer than param.max_step, inputs held constant. md->time is the caller's
  * business. On failure md->state is left as it was before the call.
  */
-ModelStatus model_step(ModelData *md, double h);
+MODEL_INTERNAL ModelStatus model_step(ModelData *md, double h);
 
 /* true if all n values are finite. */
-bool model_all_finite(const double *values, int n);
+MODEL_INTERNAL bool model_all_finite(const double *values, int n);
 
 #endif /* QUADROTOR_MODEL_H */
