@@ -50,6 +50,14 @@ def best_of(repeats: int, run) -> float:
     return min(times)
 
 
+def microseconds_per(fmu, run, count: int) -> float:
+    """Best of 5 runs of run() [us] per one of its count operations; then free the instance."""
+    seconds = best_of(5, run)
+    fmu.terminate()
+    fmu.freeInstance()
+    return seconds / count * 1e6
+
+
 def bench_raw_do_step(fmu_path: Path, n_steps: int) -> float:
     fmu = open_slave(fmu_path)
     do_step = fmu.dll.fmi2DoStep
@@ -66,10 +74,7 @@ def bench_raw_do_step(fmu_path: Path, n_steps: int) -> float:
             t += STEP
         clock["t"] = t
 
-    seconds = best_of(5, run)
-    fmu.terminate()
-    fmu.freeInstance()
-    return seconds / n_steps * 1e6
+    return microseconds_per(fmu, run, n_steps)
 
 
 def bench_substep_in_c(fmu_path: Path, n_substeps: int) -> float:
@@ -80,10 +85,7 @@ def bench_substep_in_c(fmu_path: Path, n_substeps: int) -> float:
         fmu.doStep(clock["t"], n_substeps * STEP)  # max_step = 1 ms: n_substeps RK4 steps
         clock["t"] += n_substeps * STEP
 
-    seconds = best_of(5, run)
-    fmu.terminate()
-    fmu.freeInstance()
-    return seconds / n_substeps * 1e6
+    return microseconds_per(fmu, run, n_substeps)
 
 
 def bench_fmpy_cycle(fmu_path: Path, n_steps: int) -> float:
@@ -102,10 +104,7 @@ def bench_fmpy_cycle(fmu_path: Path, n_steps: int) -> float:
             t += STEP
         clock["t"] = t
 
-    seconds = best_of(5, run)
-    fmu.terminate()
-    fmu.freeInstance()
-    return seconds / n_steps * 1e6
+    return microseconds_per(fmu, run, n_steps)
 
 
 def main() -> None:

@@ -500,15 +500,22 @@ def _controllers_of(values: dict) -> list[str]:
     return [c for c in ALL_CONTROLLERS if c in present]
 
 
-def _conclusion_claim(values: dict) -> Verdict:
-    """S9: PID, LQR and FBL+LQR have the three best mean ranks (of all six controllers)."""
+def _mean_ranks_of_all(values: dict) -> tuple[list[str], dict] | Verdict:
+    """(controllers, mean step rank of each) when all six ran; else the Verdict to return."""
     missing = _not_in(values, ALL_CONTROLLERS)
     if missing:
         return Verdict(0, 0, "", unavailable=missing)
     ctrls = _controllers_of(values)
     mean = _mean_ranks_from(values, ctrls)
-    if not mean:
-        return Verdict(0, 0, "")
+    return (ctrls, mean) if mean else Verdict(0, 0, "")
+
+
+def _conclusion_claim(values: dict) -> Verdict:
+    """S9: PID, LQR and FBL+LQR have the three best mean ranks (of all six controllers)."""
+    ranked = _mean_ranks_of_all(values)
+    if isinstance(ranked, Verdict):
+        return ranked
+    ctrls, mean = ranked
     order = sorted(ctrls, key=lambda c: mean[c])
     want = {"pid", "lqr", "fbl_lqr"}
     hits = len(set(order[:3]) & want)
@@ -518,13 +525,10 @@ def _conclusion_claim(values: dict) -> Verdict:
 
 def _fbl_pp_last(values: dict) -> Verdict:
     """S10: FBL+PP has the worst mean rank (of all six controllers)."""
-    missing = _not_in(values, ALL_CONTROLLERS)
-    if missing:
-        return Verdict(0, 0, "", unavailable=missing)
-    ctrls = _controllers_of(values)
-    mean = _mean_ranks_from(values, ctrls)
-    if not mean:
-        return Verdict(0, 0, "")
+    ranked = _mean_ranks_of_all(values)
+    if isinstance(ranked, Verdict):
+        return ranked
+    ctrls, mean = ranked
     worst = max(ctrls, key=lambda c: mean[c])
     text = f"worst mean step rank: {LABELS[worst]} {mean[worst]:.2f}"
     if worst != "fbl_pp":
